@@ -1,0 +1,35 @@
+"""The package's exception hierarchy: every error a user can cause is a `DtdcError`.
+
+The CLI turns a `DtdcError` into one line on stderr and a non-zero exit, never a traceback.
+"""
+
+from __future__ import annotations
+
+
+class DtdcError(Exception):
+    """Base of every error dtdc_twin raises on purpose."""
+
+
+class ScenarioError(DtdcError, ValueError):
+    """A scenario file or override is invalid.
+
+    Attributes:
+      source: the file (or ``--set`` override) the value came from.
+      key: dotted key path inside the scenario, e.g. ``controller.delay``.
+      message: what is wrong and what is allowed.
+    """
+
+    def __init__(self, source: str, key: str, message: str) -> None:
+        self.source = source
+        self.key = key
+        self.message = message
+        where = f"{source}: {key}" if key else source
+        super().__init__(f"{where}: {message}")
+
+
+class ModelError(DtdcError, ValueError):
+    """An MJCF model could not be built with the requested parameters."""
+
+
+class OutputError(DtdcError, OSError):
+    """An output file could not be written."""

@@ -1,0 +1,98 @@
+"""PNG figures of runs and sweeps (matplotlib, headless)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from dtdc_twin.output import atomic_path
+from dtdc_twin.trajectory import Trajectory
+
+#: Panels of a run figure: title → series drawn in it (those that exist).
+RUN_PANELS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("tracked vs desired", ("tracked", "desired")),
+    ("tracking error", ("error",)),
+    ("control", ("control",)),
+    ("disturbance / estimate", ("truth", "controller/delta_hat")),
+)
+
+
+def plot_runs(runs: Sequence[tuple[str, Trajectory]], path: str | Path,
+              panels: Sequence[tuple[str, Sequence[str]]] = RUN_PANELS) -> None:
+    """One column per run, one row per panel, shared time axis."""
+    rows = [(title, names) for title, names in panels
+            if any(n in tr.series for _, tr in runs for n in names)]
+    fig, axes = plt.subplots(len(rows), len(runs), figsize=(5.0 * len(runs), 2.2 * len(rows)),
+                             sharex="col", squeeze=False)
+    for col, (label, tr) in enumerate(runs):
+        axes[0, col].set_title(f"{label}\n({tr.status_text})", fontsize=10)
+        for row, (title, names) in enumerate(rows):
+            ax = axes[row, col]
+            for name in names:
+                if name not in tr.series:
+                    continue
+                series = tr.series[name]
+                style = "--" if name == "desired" else "-"
+                step = name == "control"
+                for i, channel in enumerate(series.channels):
+                    kwargs: dict[str, Any] = {"lw": 1.2, "ls": style,
+                                              "label": f"{name.split('/')[-1]} {channel}"}
+                    if step:
+                        ax.step(tr.t, series.values[:, i], where="post", **kwargs)
+                    else:
+                        ax.plot(tr.t, series.values[:, i], **kwargs)
+            ax.set_ylabel(title, fontsize=9)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, loc="best")
+        axes[-1, col].set_xlabel("t [s]")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
+               group_key: str | None, path: str | Path, title: str) -> None:
+    """`metric` against the numeric `x_key`, one line per value of `group_key`; runs that
+    diverged are drawn as crosses on the top edge."""
+    fig, ax = plt.subplots(figsize=(6.5, 4.0))
+    groups: dict[Any, list[Mapping[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault(row.get(group_key) if group_key else None, []).append(row)
+    finite = [float(r[metric]) for r in rows
+              if isinstance(r.get(metric), float) and np.isfinite(r[metric])
+              and not str(r["status"]).startswith(("diverged", "error"))]
+    top = max(finite) * 3 if finite else 1.0
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for index, (group, members) in enumerate(groups.items()):
+        members = sorted(members, key=lambda r: float(r[x_key]))
+        ok = [r for r in members if not str(r["status"]).startswith(("diverged", "error"))]
+        bad = [r for r in members if r not in ok]
+        label = f"{group_key} = {group}" if group_key else metric
+        color = colors[index % len(colors)]
+        if ok:
+            ax.plot([float(r[x_key]) for r in ok], [float(r[metric]) for r in ok], "o-",
+                    color=color, label=label)
+        if bad:
+            ax.plot([float(r[x_key]) for r in bad], [top] * len(bad), "x", color=color, ms=9,
+                    label=f"{label}: diverged")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(x_key)
+    ax.set_ylabel(metric)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _save(fig: Any, path: str | Path) -> None:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)

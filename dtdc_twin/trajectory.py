@@ -1,0 +1,49 @@
+"""The result of a run: one immutable object that metrics, plots and recordings consume."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True)
+class Series:
+    """A sampled multi-channel signal: `values` (N, len(channels))."""
+
+    channels: tuple[str, ...]
+    values: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A run, sample by sample.
+
+    Attributes:
+      t: sample times t_k = k·T [s], (N,).
+      series: name → Series, each with N rows. Always present: ``measured`` (what the
+        controller got), ``tracked`` (truth), ``desired`` (reference-model output), ``error``
+        (tracked − desired), ``control`` (u(k), held over [t_k, t_k+1)), ``truth``; plus
+        ``controller/<name>`` diagnostics and plant extras.
+      status: ``converged``, ``completed`` or ``diverged``.
+      diverged_at: time [s] the run was stopped, if it diverged.
+      wall_time: wall-clock time of the simulation loop [s].
+    """
+
+    t: NDArray[np.float64]
+    series: Mapping[str, Series]
+    status: str
+    diverged_at: float | None
+    wall_time: float
+
+    def __getitem__(self, name: str) -> NDArray[np.float64]:
+        return self.series[name].values
+
+    @property
+    def status_text(self) -> str:
+        """The status as printed: ``diverged at t = 1.234 s`` for a diverged run."""
+        if self.diverged_at is not None:
+            return f"diverged at t = {self.diverged_at:.3f} s"
+        return self.status
