@@ -14,3 +14,16 @@ $cli sweep $fo/fig2_dt_tdc_T004.yaml \
   --grid controller.kind=dt_tdc,naive_tdc \
   --set duration=20 --set metrics.transient=5 --set metrics.max_abs_error=2 \
   --csv $out/first_order_period_sweep.csv --png $out/first_order_period_sweep.png
+
+tl=scenarios/two_link
+$cli compare $tl/fig3_dt_tdc_0kg.yaml $tl/fig5_dt_tdc_300kg.yaml --png $out/fig3_6_two_link.png
+$cli compare $tl/fig5_dt_tdc_300kg.yaml $tl/steps_pid_300kg.yaml \
+  $tl/steps_computed_torque_300kg.yaml --png $out/two_link_baselines_300kg.png
+$cli compare $tl/pickup_300kg_dt_tdc.yaml --png $out/two_link_pickup.png
+for s in fig3_dt_tdc_0kg steps_pid_0kg steps_computed_torque_0kg; do
+  $cli sweep $tl/$s.yaml --grid plant.payload_mass=0,100,300,600,1000 \
+    --csv $out/payload_sweep_$s.csv
+done
+$cli sweep $tl/fig3_dt_tdc_0kg.yaml --grid period=0.002,0.005,0.01,0.02,0.05,0.1,0.15,0.2,0.3 \
+  --grid plant.payload_mass=0,300 --metric peak_error \
+  --csv $out/two_link_period_sweep.csv --png $out/two_link_period_sweep.png

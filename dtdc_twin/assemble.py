@@ -8,20 +8,32 @@ from typing import Literal
 import numpy as np
 
 from dtdc_twin.controllers.base import ControlAffineModel, Controller
+from dtdc_twin.controllers.baselines import ComputedTorque, JointPID
 from dtdc_twin.controllers.dt_tdc import DiscreteTDC, FiniteDifferenceState
 from dtdc_twin.controllers.tdc import TimeDelayControl
 from dtdc_twin.errors import ScenarioError
-from dtdc_twin.plants import first_order
+from dtdc_twin.plants import first_order, two_link
 from dtdc_twin.plants.base import Plant
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.scenario import (
+    ComputedTorqueConfig,
     ContinuousTDCConfig,
     DiscreteTDCConfig,
     FirstOrderPlantConfig,
     FirstOrderReferenceConfig,
     NaiveTDCConfig,
+    PIDConfig,
     Scenario,
+    TwoLinkPlantConfig,
 )
+from dtdc_twin.two_link.point_mass import PointMassArm
+
+#: Which controllers make sense on which plant, and the reference order each plant needs.
+CONTROLLERS = {
+    "first_order": ("dt_tdc", "continuous_tdc", "naive_tdc"),
+    "two_link_arm": ("dt_tdc", "pid", "computed_torque"),
+}
+REFERENCES = {"first_order": "first_order", "two_link_arm": "second_order"}
 
 
 @dataclass(frozen=True)
@@ -39,12 +51,26 @@ class Assembly:
     reference: LinearReference
 
 
+@dataclass(frozen=True)
+class _Design:
+    """The a-priori knowledge the controllers of a plant may use."""
+
+    model: ControlAffineModel
+    arm: PointMassArm | None = None
+
+
 def assemble(scenario: Scenario, source: str = "scenario") -> Assembly:
     """Build the plant, reference and controller of `scenario`; `source` names it in errors."""
-    plant, design = _plant(scenario)
+    kind = scenario.plant.kind
+    if scenario.controller.kind not in CONTROLLERS[kind]:
+        raise ScenarioError(source, "controller.kind", f"{scenario.controller.kind!r} is not "
+                            f"available for plant {kind} (allowed: {', '.join(CONTROLLERS[kind])})")
+    if scenario.reference.kind != REFERENCES[kind]:
+        raise ScenarioError(source, "reference.kind", f"plant {kind} needs a "
+                            f"{REFERENCES[kind]} reference (allowed: {REFERENCES[kind]})")
+    plant, design = _plant(scenario, source)
     reference = _reference(scenario, n_channels=len(plant.tracked_names), source=source)
-    missing = set(plant.tracked_names) ^ set(scenario.inputs)
-    if missing:
+    if set(plant.tracked_names) != set(scenario.inputs):
         raise ScenarioError(source, "inputs", f"must name exactly the plant's reference "
                             f"channels (allowed: {', '.join(plant.tracked_names)})")
     controller = _controller(scenario, design, reference, plant, source)
@@ -56,15 +82,30 @@ def reference_inputs(scenario: Scenario, plant: Plant, t: np.ndarray) -> np.ndar
     return np.stack([scenario.inputs[name](t) for name in plant.tracked_names], axis=1)
 
 
-def _plant(scenario: Scenario) -> tuple[Plant, ControlAffineModel]:
+def _plant(scenario: Scenario, source: str) -> tuple[Plant, _Design]:
     config = scenario.plant
+    tau = scenario.sensors.lowpass_time_constant
     if isinstance(config, FirstOrderPlantConfig):
         d = config.disturbance
         plant: Plant = first_order.FirstOrderPlant(
             x0=config.x0, disturbance=d, breakpoints=d.breakpoints() if d else (),
-            max_step=config.max_step,
-            filter_time_constant=scenario.sensors.lowpass_time_constant)
-        return plant, first_order.DESIGN_MODEL
+            max_step=config.max_step, filter_time_constant=tau)
+        return plant, _Design(first_order.DESIGN_MODEL)
+    if isinstance(config, TwoLinkPlantConfig):
+        arm = PointMassArm.from_published()
+        q0 = config.q0 or two_link.home()
+        try:
+            arm_plant = two_link.TwoLinkArmPlant(
+                config.payload_mass, q0, scenario.period, arm, tau,
+                [(c.time, c.mass) for c in config.payload_changes])
+        except ValueError as exc:
+            raise ScenarioError(source, "period", str(exc)) from None
+        lo, hi = arm_plant.model.jnt_range.T
+        if np.any(np.asarray(q0) < lo) or np.any(np.asarray(q0) > hi):
+            raise ScenarioError(source, "plant.q0", f"{list(q0)} is outside the joint limits "
+                                f"(allowed: q1 in [{lo[0]}, {hi[0]}], q2 in [{lo[1]}, {hi[1]}])")
+        model = two_link.manipulator_design_model(arm, arm_plant.u_min, arm_plant.u_max)
+        return arm_plant, _Design(model, arm)
     raise AssertionError(f"unhandled plant {config!r}")
 
 
@@ -87,31 +128,34 @@ def _per_channel(value: float | tuple[float, ...], n: int, key: str,
     return np.broadcast_to(values, (n,)).copy()
 
 
-def _controller(scenario: Scenario, design: ControlAffineModel, reference: LinearReference,
+def _controller(scenario: Scenario, design: _Design, reference: LinearReference,
                 plant: Plant, source: str) -> Controller:
     config = scenario.controller
-    n = reference.n_states
-    full_state = n == len(plant.sensor_names)
+    n, m = reference.n_states, reference.n_inputs
+    if isinstance(config, PIDConfig | ComputedTorqueConfig):
+        assert design.arm is not None and design.model.u_min is not None
+        u_min, u_max = design.model.u_min, design.model.u_max
+        assert u_max is not None
+        if isinstance(config, PIDConfig):
+            kp, ki, kd = (_per_channel(g, m, f"controller.{k}", source)
+                          for k, g in (("kp", config.kp), ("ki", config.ki), ("kd", config.kd)))
+            return JointPID(reference, kp, ki, kd,
+                            design.arm if config.gravity_feedforward else None, u_min, u_max)
+        kp, kd = (_per_channel(g, m, f"controller.{k}", source)
+                  for k, g in (("kp", config.kp), ("kd", config.kd)))
+        return ComputedTorque(reference, design.arm, kp, kd, u_min, u_max)
     if isinstance(config, DiscreteTDCConfig):
         gain = np.asarray(config.gain, dtype=float)
         gain = gain * np.eye(n) if gain.ndim == 0 else gain
         if gain.shape != (n, n):
             raise ScenarioError(source, "controller.gain",
                                 f"must be a scalar or a {n}x{n} matrix, got shape {gain.shape}")
-        inner: Controller = DiscreteTDC(design, reference, gain)
-    elif isinstance(config, ContinuousTDCConfig | NaiveTDCConfig):
-        if reference.n_states != reference.n_inputs:
-            raise ScenarioError(source, "controller.kind",
-                                f"{config.kind} is implemented for first-order references only")
+        inner = DiscreteTDC(design.model, reference, gain)
+        return inner if n == len(plant.sensor_names) else FiniteDifferenceState(inner)
+    if isinstance(config, ContinuousTDCConfig | NaiveTDCConfig):
         delay = round(config.delay / scenario.period) if isinstance(
             config, ContinuousTDCConfig) else 1
         derivative: Literal["forward", "backward"] = (
             "forward" if isinstance(config, ContinuousTDCConfig) else "backward")
-        inner = TimeDelayControl(design, reference, delay, derivative)
-    else:
-        raise AssertionError(f"unhandled controller {config!r}")
-    if full_state:
-        return inner
-    if not isinstance(inner, DiscreteTDC):
-        raise AssertionError("position-only plants need a DiscreteTDC inner law")
-    return FiniteDifferenceState(inner)
+        return TimeDelayControl(design.model, reference, delay, derivative)
+    raise AssertionError(f"unhandled controller {config!r}")

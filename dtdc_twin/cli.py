@@ -88,6 +88,7 @@ def versions() -> dict[str, str]:
 
 def _run(args: argparse.Namespace) -> int:
     from dtdc_twin import recording, scenario
+    from dtdc_twin.assemble import assemble
     from dtdc_twin.metrics import summarize
     from dtdc_twin.runner import run
 
@@ -97,11 +98,13 @@ def _run(args: argparse.Namespace) -> int:
         args.out or Path("runs") / f"{sc.name}.rrd", ".rrd", "--out")
     if args.png is not None:
         check_writable(args.png, ".png", "--png")
-    trajectory = run(sc, source)
+    parts = assemble(sc, source)
+    trajectory = run(sc, source, parts)
     summary = summarize(trajectory, sc.metrics)
     if out is not None or args.spawn:
         content = recording.RecordingContent(sc.name, scenario.dump(sc), versions(),
-                                             summary.as_dict())
+                                             summary.as_dict(),
+                                             model=getattr(parts.plant, "model", None))
         recording.write(trajectory, content, out, spawn=args.spawn)
     if args.png is not None:
         from dtdc_twin.plots import plot_runs
@@ -176,8 +179,8 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
-        columns = [*grid, "status", "peak_error_after", "rms_error", "final_error",
-                   "control_peak"]
+        columns = [*grid, "status", "peak_error", "peak_error_after", "rms_error",
+                   "final_error", "control_peak"]
         print(_table([{c: r.get(c, "") for c in columns} for r in rows],
                      title=f"{sc.name}: sweep of {', '.join(grid)}"))
     return 0

@@ -20,7 +20,7 @@ RUN_PANELS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("tracked vs desired", ("tracked", "desired")),
     ("tracking error", ("error",)),
     ("control", ("control",)),
-    ("disturbance / estimate", ("truth", "controller/delta_hat")),
+    ("disturbance / estimate", ("truth/disturbance", "controller/delta_hat")),
 )
 
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -30,8 +31,8 @@ TIMELINE = "sim_time"
 DEFAULT_VIEWS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("State vs desired", ("tracked", "desired", "measured")),
     ("Tracking error", ("error",)),
-    ("Control", ("control",)),
-    ("Disturbance and its estimate", ("truth", "controller/delta_hat")),
+    ("Control", ("control", "truth/torque")),
+    ("Disturbance and its estimate", ("truth/disturbance", "controller/delta_hat")),
 )
 
 
@@ -45,6 +46,8 @@ class RecordingContent:
       versions: package → version, stored in the recording.
       summary: metric → value, stored as a table.
       views: plot layout, as `DEFAULT_VIEWS`.
+      model: the MuJoCo model of the plant, for the 3D view (with the trajectory's body
+        poses); None for plants without one.
     """
 
     name: str
@@ -52,6 +55,7 @@ class RecordingContent:
     versions: Mapping[str, str]
     summary: Mapping[str, Any] = field(default_factory=dict)
     views: Sequence[tuple[str, Sequence[str]]] = DEFAULT_VIEWS
+    model: mujoco.MjModel | None = None
 
 
 def entity(series_name: str) -> str:
@@ -59,9 +63,10 @@ def entity(series_name: str) -> str:
     return f"/series/{series_name}"
 
 
-def blueprint(trajectory: Trajectory,
-              views: Sequence[tuple[str, Sequence[str]]]) -> rrb.Blueprint:
-    """Plot views for the series present, the summary and the scenario text beside them."""
+def blueprint(trajectory: Trajectory, views: Sequence[tuple[str, Sequence[str]]],
+              with_scene: bool = False) -> rrb.Blueprint:
+    """Plot views for the series present, the summary and the scenario text beside them,
+    and the 3D scene on top when there is one."""
     plots = [
         rrb.TimeSeriesView(name=title,
                            contents=[entity(s) for s in names if s in trajectory.series])
@@ -72,7 +77,11 @@ def blueprint(trajectory: Trajectory,
     side = rrb.Vertical(rrb.TextDocumentView(origin="/summary", name="Summary"),
                         rrb.TextDocumentView(origin="/scenario", name="Scenario"),
                         row_shares=[1, 2])
-    return rrb.Blueprint(rrb.Horizontal(rrb.Grid(*plots), side, column_shares=[3, 1]),
+    main: Any = rrb.Grid(*plots)
+    if with_scene:
+        main = rrb.Vertical(rrb.Spatial3DView(origin="/world", name="Arm"), main,
+                            row_shares=[2, 3])
+    return rrb.Blueprint(rrb.Horizontal(main, side, column_shares=[3, 1]),
                          collapse_panels=True)
 
 
@@ -89,8 +98,12 @@ def write(trajectory: Trajectory, content: RecordingContent, path: str | Path | 
             rr.spawn(connect=False, hide_welcome_screen=True)
             sinks.append(rr.GrpcSink())
         rec.set_sinks(*sinks)
-        rec.send_blueprint(blueprint(trajectory, content.views))
+        with_scene = content.model is not None and trajectory.body_poses is not None
+        rec.send_blueprint(blueprint(trajectory, content.views, with_scene))
         _log(rec, trajectory, content)
+        if with_scene:
+            assert content.model is not None and trajectory.body_poses is not None
+            _log_scene(rec, content.model, trajectory.t, trajectory.body_poses)
         rec.flush()
         rec.disconnect()
 
@@ -111,6 +124,72 @@ def _log(rec: rr.RecordingStream, trajectory: Trajectory, content: RecordingCont
     rows = "\n".join(f"| {k} | {_fmt(v)} |" for k, v in content.summary.items())
     text = f"**{content.name}**\n\n| metric | value |\n|---|---|\n{rows}\n\n{versions}\n"
     rec.log("/summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, t: np.ndarray,
+               poses: np.ndarray) -> None:
+    """Each visible geom once (static, in its body's frame), then every moving body's pose
+    per sample as `Transform3D` columns. MuJoCo quaternions are wxyz, Rerun's xyzw."""
+    index = [rr.TimeColumn(TIMELINE, duration=t)]
+    rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    for body in range(1, model.nbody):
+        path = f"/world/{_body_name(model, body)}"
+        if model.body_weldid[body] == 0:  # fixed to the world: one static pose
+            rec.log(path, rr.Transform3D(
+                translation=poses[0, body, :3],
+                quaternion=rr.Quaternion(xyzw=_xyzw(poses[0, body, 3:]))), static=True)
+        else:
+            rec.send_columns(path, indexes=index, columns=rr.Transform3D.columns(
+                translation=poses[:, body, :3], quaternion=_xyzw(poses[:, body, 3:])))
+    for geom in range(model.ngeom):
+        body = model.geom_bodyid[geom]
+        archetype = _geom_archetype(model, geom)
+        if archetype is not None and body > 0:
+            name = model.geom(geom).name or f"geom_{geom}"
+            rec.log(f"/world/{_body_name(model, body)}/{name}", archetype, static=True)
+
+
+def _body_name(model: mujoco.MjModel, body: int) -> str:
+    return model.body(body).name or f"body_{body}"
+
+
+def _xyzw(wxyz: np.ndarray) -> np.ndarray:
+    return np.roll(wxyz, -1, axis=-1)
+
+
+def _geom_archetype(model: mujoco.MjModel, geom: int) -> Any:
+    """The Rerun archetype drawing a geom in its body frame, None for unsupported types."""
+    kind, size = model.geom_type[geom], model.geom_size[geom]
+    pos, quat = model.geom_pos[geom], _xyzw(model.geom_quat[geom])
+    color = (np.clip(model.geom_rgba[geom], 0, 1) * 255).astype(np.uint8)
+    g = mujoco.mjtGeom
+    if kind == g.mjGEOM_BOX:
+        return rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=[quat], colors=[color],
+                          fill_mode="solid")
+    if kind in (g.mjGEOM_SPHERE, g.mjGEOM_ELLIPSOID):
+        radii = [size[0]] * 3 if kind == g.mjGEOM_SPHERE else size
+        return rr.Ellipsoids3D(half_sizes=[radii], centers=[pos], quaternions=[quat],
+                               colors=[color], fill_mode="solid")
+    if kind == g.mjGEOM_CAPSULE:
+        # Rerun's capsule runs from z = 0 to z = length; MuJoCo's is centred.
+        rotation = np.empty(9)
+        mujoco.mju_quat2Mat(rotation, model.geom_quat[geom])
+        start = pos - rotation.reshape(3, 3)[:, 2] * size[1]
+        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[start],
+                             quaternions=[quat], colors=[color])
+    if kind == g.mjGEOM_CYLINDER:
+        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], centers=[pos],
+                              quaternions=[quat], colors=[color], fill_mode="solid")
+    if kind == g.mjGEOM_MESH:
+        mesh = model.geom_dataid[geom]
+        v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+        f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
+        rotation = np.empty(9)
+        mujoco.mju_quat2Mat(rotation, model.geom_quat[geom])
+        vertices = model.mesh_vert[v0:v0 + nv] @ rotation.reshape(3, 3).T + pos
+        return rr.Mesh3D(vertex_positions=vertices, triangle_indices=model.mesh_face[f0:f0 + nf],
+                         albedo_factor=color)
+    return None
 
 
 def _fmt(value: Any) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -44,6 +45,8 @@ def run(scenario: Scenario, source: str = "scenario",
             into[name] = np.full((n + 1, value.size), np.nan)
         into[name][k] = value
 
+    body_poses = getattr(plant, "body_poses", None)
+    poses = None if body_poses is None else np.full((n + 1, *body_poses().shape), np.nan)
     bound = scenario.metrics.max_abs_error
     last, diverged_at = n, None
     start = time.perf_counter()
@@ -55,6 +58,8 @@ def run(scenario: Scenario, source: str = "scenario",
         record("tracked", k, tracked, buffers)
         record("control", k, u, buffers)
         record("truth", k, plant.truth(), buffers)
+        if poses is not None and body_poses is not None:
+            poses[k] = body_poses()
         for name, value in controller.diagnostics.items():
             record(name, k, value, diagnostics)
         error = tracked - desired[k]
@@ -66,22 +71,26 @@ def run(scenario: Scenario, source: str = "scenario",
     wall_time = time.perf_counter() - start
 
     rows = slice(0, last + 1)
-    names = {
-        "measured": plant.sensor_names, "tracked": plant.tracked_names,
-        "control": plant.input_names, "truth": plant.truth_names,
-    }
+    names = {"measured": plant.sensor_names, "tracked": plant.tracked_names,
+             "control": plant.input_names}
     series = {name: Series(tuple(names[name]), buffers[name][rows]) for name in names}
+    start_column = 0
+    for group, channels in plant.truth_groups.items():
+        columns = slice(start_column, start_column + len(channels))
+        series[f"truth/{group}"] = Series(channels, buffers["truth"][rows, columns])
+        start_column += len(channels)
     series["desired"] = Series(tuple(plant.tracked_names), desired[rows])
     series["error"] = Series(tuple(plant.tracked_names),
                              series["tracked"].values - desired[rows])
     for name, values in diagnostics.items():
         series[f"controller/{name}"] = Series(_state_names(plant.tracked_names,
                                                            values.shape[1]), values[rows])
-    trajectory = Trajectory(t[rows], series, "diverged" if diverged_at is not None else
-                            "completed", diverged_at, wall_time)
+    status = "diverged" if diverged_at is not None else "completed"
+    trajectory = Trajectory(t[rows], series, status, diverged_at, wall_time,
+                            None if poses is None else poses[rows])
     if diverged_at is None and final_error(trajectory, scenario.metrics) <= \
             scenario.metrics.tolerance:
-        trajectory = Trajectory(trajectory.t, series, "converged", None, wall_time)
+        trajectory = dataclasses.replace(trajectory, status="converged")
     return trajectory
 
 

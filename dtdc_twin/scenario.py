@@ -47,7 +47,24 @@ class FirstOrderPlantConfig(_Strict):
     max_step: PositiveFloat = 5e-3
 
 
-PlantConfig = Annotated[FirstOrderPlantConfig, Field(discriminator="kind")]
+class PayloadChange(_Strict):
+    """At `time` [s] the payload becomes `mass` [kg] (picked up or dropped)."""
+
+    time: NonNegativeFloat
+    mass: Annotated[float, Field(ge=0.0, le=5000.0)]
+
+
+class TwoLinkPlantConfig(_Strict):
+    """The two-link heavy arm in MuJoCo (`models/two_link_arm`)."""
+
+    kind: Literal["two_link_arm"]
+    payload_mass: Annotated[float, Field(ge=0.0, le=5000.0)] = 0.0
+    payload_changes: tuple[PayloadChange, ...] = ()
+    q0: tuple[float, float] | None = None  # joint angles [rad]; None: the `home` keyframe
+
+
+PlantConfig = Annotated[FirstOrderPlantConfig | TwoLinkPlantConfig,
+                        Field(discriminator="kind")]
 
 
 # --- controllers --------------------------------------------------------------------------
@@ -73,8 +90,29 @@ class NaiveTDCConfig(_Strict):
     kind: Literal["naive_tdc"]
 
 
+class PIDConfig(_Strict):
+    """Discrete PID per joint on e = q_d − q, gravity feed-forward from the point-mass model.
+
+    kp [N·m/rad], ki [N·m/(rad·s)], kd [N·m·s/rad], scalar or per joint."""
+
+    kind: Literal["pid"]
+    kp: FloatOrList
+    ki: FloatOrList = 0.0
+    kd: FloatOrList = 0.0
+    gravity_feedforward: bool = True
+
+
+class ComputedTorqueConfig(_Strict):
+    """Computed torque with the point-mass model, no δ estimate. kp [1/s²], kd [1/s]."""
+
+    kind: Literal["computed_torque"]
+    kp: FloatOrList
+    kd: FloatOrList
+
+
 ControllerConfig = Annotated[
-    DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig, Field(discriminator="kind")]
+    DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig | PIDConfig
+    | ComputedTorqueConfig, Field(discriminator="kind")]
 
 
 # --- reference, sensors, metrics ------------------------------------------------------------

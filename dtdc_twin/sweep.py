@@ -15,14 +15,15 @@ from dtdc_twin.scenario import Scenario, with_overrides
 
 
 def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
-    """``key.path=v1,v2,…`` strings → key → values (each value parsed as YAML)."""
+    """``key.path=v1,v2,…`` strings → key → values (each value parsed as YAML; commas
+    inside brackets or braces belong to the value: ``kp=[1, 2],[3, 4]``)."""
     grid: dict[str, list[Any]] = {}
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or not key.strip() or not text.strip():
             raise ScenarioError(f"--grid {item}", "", "expected key.path=v1,v2,...")
         try:
-            grid[key.strip()] = [yaml.safe_load(v) for v in text.split(",")]
+            grid[key.strip()] = [yaml.safe_load(v) for v in _split_top_level(text)]
         except yaml.YAMLError:
             raise ScenarioError(f"--grid {item}", key, "values are not valid YAML") from None
     return grid
@@ -63,3 +64,14 @@ def sweep(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str,
 
 def _yaml(value: Any) -> str:
     return yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
+
+
+def _split_top_level(text: str) -> list[str]:
+    """Split at the commas that are not inside [] or {}."""
+    parts, depth, start = [], 0, 0
+    for i, char in enumerate(text):
+        depth += (char in "[{") - (char in "]}")
+        if char == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    return [*parts, text[start:]]

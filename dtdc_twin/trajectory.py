@@ -25,11 +25,13 @@ class Trajectory:
       t: sample times t_k = k·T [s], (N,).
       series: name → Series, each with N rows. Always present: ``measured`` (what the
         controller got), ``tracked`` (truth), ``desired`` (reference-model output), ``error``
-        (tracked − desired), ``control`` (u(k), held over [t_k, t_k+1)), ``truth``; plus
+        (tracked − desired), ``control`` (u(k), held over [t_k, t_k+1)), ``truth/<group>``; plus
         ``controller/<name>`` diagnostics and plant extras.
       status: ``converged``, ``completed`` or ``diverged``.
       diverged_at: time [s] the run was stopped, if it diverged.
       wall_time: wall-clock time of the simulation loop [s].
+      body_poses: for MuJoCo plants, every body's pose per sample, (N, nbody, 7):
+        position [m] then quaternion (w, x, y, z); None otherwise.
     """
 
     t: NDArray[np.float64]
@@ -37,6 +39,7 @@ class Trajectory:
     status: str
     diverged_at: float | None
     wall_time: float
+    body_poses: NDArray[np.float64] | None = None
 
     def __getitem__(self, name: str) -> NDArray[np.float64]:
         return self.series[name].values

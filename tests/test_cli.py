@@ -39,11 +39,11 @@ def test_bad_scenario_is_one_line_exit_2_and_leaves_outputs_alone(tmp_path: Path
     out.write_bytes(b"earlier")
     result = subprocess.run(
         [sys.executable, "-m", "dtdc_twin.cli", "run", str(BASE), "--out", str(out),
-         "--set", "controller.kind=pid"], capture_output=True, text=True, check=False)
+         "--set", "controller.kind=lqr"], capture_output=True, text=True, check=False)
     assert result.returncode == 2
     assert result.stdout == ""
     assert result.stderr.count("\n") == 1
-    assert "controller.kind: unknown kind 'pid'" in result.stderr
+    assert "controller.kind: unknown kind 'lqr'" in result.stderr
     assert "Traceback" not in result.stderr
     assert out.read_bytes() == b"earlier"
 

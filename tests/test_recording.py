@@ -28,7 +28,8 @@ def run_and_file(tmp_path_factory: pytest.TempPathFactory
 def test_series_come_back_with_their_values_and_length(
         run_and_file: tuple[scenario.Scenario, Trajectory, Path]) -> None:
     sc, tr, path = run_and_file
-    names = ["tracked", "desired", "error", "control", "truth", "controller/delta_hat"]
+    names = ["tracked", "desired", "error", "control", "truth/disturbance",
+             "controller/delta_hat"]
     back = recording.read(path, [recording.entity(n) for n in names])
     for name in names:
         t, values = back[recording.entity(name)]

@@ -8,6 +8,7 @@ everything else is truth, for metrics and recordings only.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Protocol
 
 import numpy as np
@@ -21,14 +22,15 @@ class Plant(Protocol):
       input_names: the p actuator inputs u.
       sensor_names: the measured channels y (what the controller gets).
       tracked_names: the m quantities the reference model prescribes (truth).
-      truth_names: further true signals worth logging (disturbances, velocities, forces).
+      truth_groups: further true signals worth logging, in named groups: group → channel
+        names. The group ``disturbance`` holds what the controller's δ̂ estimates.
       time: current simulated time [s].
     """
 
     input_names: tuple[str, ...]
     sensor_names: tuple[str, ...]
     tracked_names: tuple[str, ...]
-    truth_names: tuple[str, ...]
+    truth_groups: Mapping[str, tuple[str, ...]]
     time: float
 
     def reset(self) -> None:
@@ -43,7 +45,7 @@ class Plant(Protocol):
         ...
 
     def truth(self) -> Vector:
-        """The further true signals, (len(truth_names),)."""
+        """The further true signals, all groups' channels concatenated in order."""
         ...
 
     def advance(self, u: Vector, duration: float) -> None:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -36,7 +37,7 @@ class FirstOrderPlant:
     input_names: tuple[str, ...] = ("u",)
     sensor_names: tuple[str, ...] = ("x",)
     tracked_names: tuple[str, ...] = ("x",)
-    truth_names: tuple[str, ...] = ("d", "h")
+    truth_groups: Mapping[str, tuple[str, ...]] = MappingProxyType({"disturbance": ("d", "h")})
 
     def __init__(self, x0: float, disturbance: Callable[[float], Any] | None,
                  breakpoints: tuple[float, ...], max_step: float,

@@ -1,0 +1,110 @@
+"""The two-link heavy arm (boom + stick) in MuJoCo, torque-driven, payload at the stick tip."""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping, Sequence
+from types import MappingProxyType
+
+import mujoco
+import numpy as np
+
+from dtdc_twin.controllers.base import ControlAffineModel
+from dtdc_twin.plants.base import Vector
+from dtdc_twin.plants.mujoco_plant import Event, MujocoPlant
+from dtdc_twin.two_link import names
+from dtdc_twin.two_link.model import build_model, set_payload_mass
+from dtdc_twin.two_link.point_mass import PointMassArm
+
+
+def manipulator_design_model(arm: PointMassArm, u_min: Vector | None = None,
+                             u_max: Vector | None = None) -> ControlAffineModel:
+    """The paper's manipulator form (§4, eqs 10–11) of D(q) q̈ + G(q) = u + η, x = (q, q̇):
+
+        f(x) = [x₂; −D(x₁)⁻¹ G(x₁)],  B(x) = [0; D(x₁)⁻¹],  B⁺ = [0  D(x₁)]
+
+    With these the general DT-TDC is eqs (13)–(15): u = G + D[φ₂ − δ₂(k−1)].
+    """
+    def f(x: Vector) -> Vector:
+        q, v = x[:2], x[2:]
+        return np.concatenate([v, -np.linalg.solve(arm.mass_matrix(q), arm.gravity(q))])
+
+    def B(x: Vector) -> Vector:
+        return np.vstack([np.zeros((2, 2)), np.linalg.inv(arm.mass_matrix(x[:2]))])
+
+    def pinv(x: Vector) -> Vector:
+        return np.hstack([np.zeros((2, 2)), arm.mass_matrix(x[:2])])
+
+    return ControlAffineModel(f=f, B=B, pinv=pinv, u_min=u_min, u_max=u_max)
+
+
+class TwoLinkArmPlant(MujocoPlant):
+    """Boom and stick with torque motors; only the joint angles are measured.
+
+    Truth groups: ``disturbance``, the lumped unknown in the design model's terms,
+    δ₂ = q̈ − D(q)⁻¹(u − G(q)) [rad/s²] (what the DT-TDC's δ̂₂ estimates), with the true
+    q̈ at the sample instant under the torque held over the last sample; ``rates`` [rad/s];
+    ``torque``, the applied torques [N·m]; ``payload``, its position in the arm plane [m]
+    and its mass [kg].
+
+    Args:
+      payload_mass: point mass at the stick tip [kg].
+      q0: initial joint angles [rad], (2,), at rest.
+      period: control period [s].
+      design: the point-mass model, used only for the δ₂ truth channel.
+      filter_time_constant: sensor low-pass τ_f [s] or None.
+      payload_changes: (time [s], new mass [kg]) pairs: payload picked up or dropped.
+    """
+
+    input_names: tuple[str, ...] = ("tau1", "tau2")
+    sensor_names: tuple[str, ...] = ("q1", "q2")
+    tracked_names: tuple[str, ...] = ("q1", "q2")
+    truth_groups: Mapping[str, tuple[str, ...]] = MappingProxyType({
+        "disturbance": ("q1_dot", "q2_dot"),  # δ₂ = q̈ − D⁻¹(u − G) [rad/s²]
+        "rates": ("q1_dot", "q2_dot"),
+        "torque": ("tau1", "tau2"),
+        "payload": ("x", "z", "mass"),
+    })
+
+    def __init__(self, payload_mass: float, q0: Sequence[float], period: float,
+                 design: PointMassArm, filter_time_constant: float | None,
+                 payload_changes: Sequence[tuple[float, float]] = ()) -> None:
+        model = build_model(payload_mass)
+        self.q0 = np.asarray(q0, dtype=float)
+        self.design = design
+        events = [Event(t, functools.partial(_set_payload, mass=mass))
+                  for t, mass in payload_changes]
+        super().__init__(model, period, names.JOINT_POS_SENSORS, filter_time_constant, events)
+        self._qpos = np.array([model.joint(j).qposadr[0] for j in names.JOINTS])
+        self._dof = np.array([model.joint(j).dofadr[0] for j in names.JOINTS])
+        self._payload_body = model.body(names.PAYLOAD_BODY).id
+        self._payload_site = model.site(names.PAYLOAD_SITE).id
+        self.u_min, self.u_max = model.actuator_ctrlrange.T.copy()
+
+    def _initial_state(self) -> None:
+        self.data.qpos[self._qpos] = self.q0
+
+    def tracked(self) -> Vector:
+        return self.data.qpos[self._qpos].copy()
+
+    def truth(self) -> Vector:
+        d = self.data
+        q = d.qpos[self._qpos]
+        u = d.actuator_force
+        delta = d.qacc[self._dof] - np.linalg.solve(self.design.mass_matrix(q),
+                                                    u - self.design.gravity(q))
+        x, _, z = d.site_xpos[self._payload_site]
+        return np.concatenate([delta, d.qvel[self._dof], u,
+                               [x, z, self.model.body_mass[self._payload_body]]])
+
+
+def _set_payload(model: mujoco.MjModel, data: mujoco.MjData, mass: float) -> None:
+    set_payload_mass(model, data, mass)
+
+
+def home() -> tuple[float, float]:
+    """The `home` keyframe's joint angles [rad]."""
+    model = build_model()
+    key = model.key(names.HOME_KEY)
+    q = key.qpos[[model.joint(j).qposadr[0] for j in names.JOINTS]]
+    return float(q[0]), float(q[1])
