@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
@@ -9,22 +10,31 @@ import numpy as np
 
 from dtdc_twin.controllers.base import ControlAffineModel, Controller
 from dtdc_twin.controllers.baselines import ComputedTorque, JointPID
+from dtdc_twin.controllers.cylinder import CylinderTDC, JoystickCascade, ValvePI, VelocityLoop
 from dtdc_twin.controllers.dt_tdc import DiscreteTDC, FiniteDifferenceState
 from dtdc_twin.controllers.tdc import TimeDelayControl
-from dtdc_twin.errors import ScenarioError
+from dtdc_twin.errors import ModelError, ScenarioError
+from dtdc_twin.excavator.characteristic import SHIPPED, ValveCharacteristic
+from dtdc_twin.excavator.hydraulics import HydraulicParams
+from dtdc_twin.excavator.joystick import JoystickLayer
+from dtdc_twin.excavator.kinematics import ExcavatorGeometry
 from dtdc_twin.plants import first_order, two_link
 from dtdc_twin.plants.base import Plant
+from dtdc_twin.plants.excavator import ExcavatorPlant
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.scenario import (
     ComputedTorqueConfig,
     ContinuousTDCConfig,
     DiscreteTDCConfig,
+    ExcavatorPlantConfig,
     FirstOrderPlantConfig,
     FirstOrderReferenceConfig,
+    JoystickConfig,
     NaiveTDCConfig,
     PIDConfig,
     Scenario,
     TwoLinkPlantConfig,
+    ValvePIConfig,
 )
 from dtdc_twin.two_link.point_mass import PointMassArm
 
@@ -32,8 +42,10 @@ from dtdc_twin.two_link.point_mass import PointMassArm
 CONTROLLERS = {
     "first_order": ("dt_tdc", "continuous_tdc", "naive_tdc"),
     "two_link_arm": ("dt_tdc", "pid", "computed_torque"),
+    "excavator": ("dt_tdc", "valve_pi"),
 }
-REFERENCES = {"first_order": "first_order", "two_link_arm": "second_order"}
+REFERENCES = {"first_order": "first_order", "two_link_arm": "second_order",
+              "excavator": "first_order"}
 
 
 @dataclass(frozen=True)
@@ -68,12 +80,22 @@ def assemble(scenario: Scenario, source: str = "scenario") -> Assembly:
     if scenario.reference.kind != REFERENCES[kind]:
         raise ScenarioError(source, "reference.kind", f"plant {kind} needs a "
                             f"{REFERENCES[kind]} reference (allowed: {REFERENCES[kind]})")
+    excavator = kind == "excavator"
+    if scenario.joystick is not None and not excavator:
+        raise ScenarioError(source, "joystick", f"only the excavator has a joystick layer, "
+                            f"not plant {kind}")
+    if getattr(scenario.controller, "characteristic", None) is not None and not excavator:
+        raise ScenarioError(source, "controller.characteristic",
+                            f"only the excavator's valves have one, not plant {kind}")
     plant, design = _plant(scenario, source)
     reference = _reference(scenario, n_channels=len(plant.tracked_names), source=source)
     if set(plant.tracked_names) != set(scenario.inputs):
         raise ScenarioError(source, "inputs", f"must name exactly the plant's reference "
                             f"channels (allowed: {', '.join(plant.tracked_names)})")
-    controller = _controller(scenario, design, reference, plant, source)
+    if isinstance(plant, ExcavatorPlant):
+        controller = _excavator_controller(scenario, reference, plant, source)
+    else:
+        controller = _controller(scenario, design, reference, plant, source)
     return Assembly(plant, controller, reference)
 
 
@@ -106,7 +128,64 @@ def _plant(scenario: Scenario, source: str) -> tuple[Plant, _Design]:
                                 f"(allowed: q1 in [{lo[0]}, {hi[0]}], q2 in [{lo[1]}, {hi[1]}])")
         model = two_link.manipulator_design_model(arm, arm_plant.u_min, arm_plant.u_max)
         return arm_plant, _Design(model, arm)
-    raise AssertionError(f"unhandled plant {config!r}")
+    return build_excavator(config, scenario.period, tau, source), _Design(
+        first_order.DESIGN_MODEL)
+
+
+def build_excavator(config: ExcavatorPlantConfig, period: float, tau: float | None,
+                    source: str) -> ExcavatorPlant:
+    """The excavator plant of a scenario's plant section (also used by `identify`)."""
+    known = {f.name for f in dataclasses.fields(HydraulicParams)}
+    for key in config.hydraulics:
+        if key not in known:
+            raise ScenarioError(source, f"plant.hydraulics.{key}", "unknown key in "
+                                f"plant.hydraulics (allowed: {', '.join(sorted(known))})")
+    try:
+        hydraulics = HydraulicParams(**config.hydraulics)  # type: ignore[arg-type]
+    except (ModelError, TypeError) as exc:
+        raise ScenarioError(source, "plant.hydraulics", str(exc).removeprefix(
+            "hydraulics: ")) from None
+    force = config.tip_force
+    try:
+        return ExcavatorPlant(config.payload_mass, config.q0, period, hydraulics,
+                              config.hydraulic_substeps, config.load_time_constant,
+                              None if force is None else (force.x, force.z), tau)
+    except ModelError as exc:
+        raise ScenarioError(source, "plant.q0", str(exc)) from None
+    except ValueError as exc:
+        key = "plant.hydraulic_substeps" if "substeps" in str(exc) else "period"
+        raise ScenarioError(source, key, str(exc)) from None
+
+
+def _excavator_controller(scenario: Scenario, reference: LinearReference,
+                          plant: ExcavatorPlant, source: str) -> Controller:
+    config = scenario.controller
+    assert isinstance(config, DiscreteTDCConfig | ValvePIConfig)
+    path = config.characteristic or str(SHIPPED)
+    try:
+        characteristic = ValveCharacteristic.load(path)
+    except ModelError as exc:
+        raise ScenarioError(source, "controller.characteristic", str(exc)) from None
+    joystick_config = scenario.joystick or JoystickConfig()
+    geometry = ExcavatorGeometry.from_model(plant.model)
+    joystick = JoystickLayer(
+        geometry, geometry.stroke_range,
+        _per_channel(joystick_config.max_cylinder_speed, 3, "joystick.max_cylinder_speed",
+                     source),
+        sigma_threshold=joystick_config.sigma_threshold,
+        max_damping=joystick_config.max_damping, end_margin=joystick_config.end_margin)
+    loop: VelocityLoop
+    if isinstance(config, DiscreteTDCConfig):
+        if np.any(np.asarray(config.gain) != 0):
+            raise ScenarioError(source, "controller.gain", "the excavator's velocity loops "
+                                "use K = 0 (allowed: 0)")
+        loop = CylinderTDC(characteristic, reference)
+    else:
+        kp = _per_channel(config.kp, 3, "controller.kp", source)
+        ki = _per_channel(config.ki, 3, "controller.ki", source)
+        loop = ValvePI(characteristic if config.feedforward else None, kp, ki,
+                       scenario.period)
+    return JoystickCascade(joystick, loop, scenario.period)
 
 
 def _reference(scenario: Scenario, n_channels: int, source: str) -> LinearReference:

@@ -59,6 +59,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summaries as JSON")
     p.set_defaults(command=_compare)
 
+    p = sub.add_parser("identify", parents=[overrides],
+                       help="identify the excavator's valve characteristics (paper Fig. 10)")
+    p.add_argument("scenario", type=Path, help="an excavator scenario: its plant and period")
+    p.add_argument("--out", type=Path, required=True, help="the characteristic table (.csv)")
+    p.add_argument("--png", type=Path, help="also plot it")
+    p.add_argument("--points", type=int, default=41, help="commands on [-1, 1] (odd)")
+    p.add_argument("--settle", type=float, default=0.3, help="settling time [s]")
+    p.add_argument("--window", type=float, default=0.1, help="averaging window [s]")
+    p.set_defaults(command=_identify)
+
     p = sub.add_parser("check", parents=[overrides], help="validate scenarios without running")
     p.add_argument("scenarios", type=Path, nargs="+")
     p.set_defaults(command=_check)
@@ -139,6 +149,40 @@ def _compare(args: argparse.Namespace) -> int:
         columns = ["scenario", "status", "peak_error", "peak_error_after", "rms_error_after",
                    "final_error", "control_peak"]
         print(_table([{c: r[c] for c in columns} for r in rows], title="comparison"))
+    return 0
+
+
+def _identify(args: argparse.Namespace) -> int:
+    from dtdc_twin import scenario
+    from dtdc_twin.assemble import build_excavator
+    from dtdc_twin.errors import ScenarioError
+    from dtdc_twin.excavator.identification import identify
+    from dtdc_twin.scenario import ExcavatorPlantConfig
+
+    source = str(args.scenario)
+    sc = scenario.load(args.scenario, args.overrides)
+    config = sc.plant
+    if not isinstance(config, ExcavatorPlantConfig):
+        raise ScenarioError(source, "plant.kind", f"identify needs an excavator scenario "
+                            f"(allowed: excavator), got {config.kind}")
+    if args.points < 3 or args.points % 2 == 0:
+        raise ScenarioError("--points", "", f"must be odd and >= 3, got {args.points}")
+    check_writable(args.out, ".csv", "--out")
+    if args.png is not None:
+        check_writable(args.png, ".png", "--png")
+    characteristic = identify(
+        lambda: build_excavator(config, sc.period, sc.sensors.lowpass_time_constant, source),
+        sc.period, args.points, args.settle, args.window)
+    characteristic.save(args.out)
+    if args.png is not None:
+        from dtdc_twin.plots import plot_characteristic
+        plot_characteristic(characteristic, args.png, title=f"identified on {sc.name}")
+    zones = characteristic.dead_zone()
+    print(f"valve characteristic: {args.out}")
+    for i, name in enumerate(("boom", "stick", "bucket")):
+        print(f"  {name:<6} dead zone u in [{zones[i, 0]:+.2f}, {zones[i, 1]:+.2f}], "
+              f"v from {characteristic.v_min[i] * 1e3:+.1f} to "
+              f"{characteristic.v_max[i] * 1e3:+.1f} mm/s")
     return 0
 
 

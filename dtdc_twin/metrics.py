@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -22,6 +23,7 @@ class Summary:
       final_error: max |e| over the final window.
       control_rms, control_peak: control effort, RMS and max |u| (pooled over inputs).
       sim_time, wall_time [s], real_time_factor: simulated / wall-clock time.
+      extras: the plant's own metrics (`Trajectory.metrics`).
     """
 
     status: str
@@ -35,9 +37,12 @@ class Summary:
     sim_time: float
     wall_time: float
     real_time_factor: float
+    extras: Mapping[str, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, float | str]:
-        return asdict(self)
+        """Every field, the extras flattened in."""
+        out: dict[str, float | str] = {k: v for k, v in asdict(self).items() if k != "extras"}
+        return out | dict(self.extras)
 
 
 def final_error(trajectory: Trajectory, config: MetricsConfig) -> float:
@@ -65,4 +70,5 @@ def summarize(trajectory: Trajectory, config: MetricsConfig) -> Summary:
         sim_time=sim_time,
         wall_time=wall,
         real_time_factor=sim_time / wall if wall > 0 else float("inf"),
+        extras=dict(trajectory.metrics),
     )

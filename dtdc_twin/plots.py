@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from dtdc_twin.excavator.characteristic import ValveCharacteristic
 from dtdc_twin.output import atomic_path
 from dtdc_twin.trajectory import Trajectory
 
@@ -87,6 +88,22 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
     ax.set_ylabel(metric)
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_characteristic(characteristic: ValveCharacteristic, path: str | Path,
+                        title: str) -> None:
+    """Γ_i(u) per cylinder, as the paper's Fig. 10."""
+    fig, ax = plt.subplots(figsize=(6.5, 4.0))
+    for i, name in enumerate(("boom", "stick", "bucket")):
+        ax.plot(characteristic.u, characteristic.v[:, i] * 1e3, "o-", ms=3, label=name)
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xlabel("PWM command u [-]")
+    ax.set_ylabel("settled cylinder velocity [mm/s]")
+    ax.set_title(f"Valve characteristics Γ ({title})", fontsize=10)
+    ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
     _save(fig, path)

@@ -82,12 +82,17 @@ def run(scenario: Scenario, source: str = "scenario",
     series["desired"] = Series(tuple(plant.tracked_names), desired[rows])
     series["error"] = Series(tuple(plant.tracked_names),
                              series["tracked"].values - desired[rows])
+    named = getattr(controller, "channels", {})
     for name, values in diagnostics.items():
-        series[f"controller/{name}"] = Series(_state_names(plant.tracked_names,
-                                                           values.shape[1]), values[rows])
+        channels = named.get(name) or _state_names(plant.tracked_names, values.shape[1])
+        series[f"controller/{name}"] = Series(tuple(channels), values[rows])
     status = "diverged" if diverged_at is not None else "completed"
     trajectory = Trajectory(t[rows], series, status, diverged_at, wall_time,
                             None if poses is None else poses[rows])
+    plant_metrics = getattr(plant, "metrics", None)
+    if plant_metrics is not None:
+        trajectory = dataclasses.replace(trajectory, metrics=plant_metrics(trajectory,
+                                                                            reference))
     if diverged_at is None and final_error(trajectory, scenario.metrics) <= \
             scenario.metrics.tolerance:
         trajectory = dataclasses.replace(trajectory, status="converged")

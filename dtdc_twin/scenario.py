@@ -63,7 +63,30 @@ class TwoLinkPlantConfig(_Strict):
     q0: tuple[float, float] | None = None  # joint angles [rad]; None: the `home` keyframe
 
 
-PlantConfig = Annotated[FirstOrderPlantConfig | TwoLinkPlantConfig,
+class TipForceConfig(_Strict):
+    """An external force at the bucket tip, world x and z components [N] (e.g. digging)."""
+
+    x: Signal | None = None
+    z: Signal | None = None
+
+
+class ExcavatorPlantConfig(_Strict):
+    """The small-scale excavator in MuJoCo (`models/excavator`) with its hydraulics.
+
+    hydraulics: overrides of `HydraulicParams` fields (pump_flow [m³/s], relief_pressure
+    [Pa], dead_zone (3,), servo_time_constant [s], …). hydraulic_substeps: hydraulic updates
+    per control period. load_time_constant: pressure build-up lag [s]."""
+
+    kind: Literal["excavator"]
+    payload_mass: Annotated[float, Field(ge=0.0, le=2.0)] = 0.0
+    q0: tuple[float, float, float] | None = None  # hinge angles [rad]; None: `home`
+    hydraulics: dict[str, float | tuple[float, ...]] = Field(default_factory=dict)
+    hydraulic_substeps: Annotated[int, Field(ge=1)] = 4
+    load_time_constant: PositiveFloat = 0.05
+    tip_force: TipForceConfig | None = None
+
+
+PlantConfig = Annotated[FirstOrderPlantConfig | TwoLinkPlantConfig | ExcavatorPlantConfig,
                         Field(discriminator="kind")]
 
 
@@ -75,6 +98,7 @@ class DiscreteTDCConfig(_Strict):
 
     kind: Literal["dt_tdc"]
     gain: float | tuple[tuple[float, ...], ...] = 0.0
+    characteristic: str | None = None  # excavator: identified Γ file (default: shipped)
 
 
 class ContinuousTDCConfig(_Strict):
@@ -102,6 +126,17 @@ class PIDConfig(_Strict):
     gravity_feedforward: bool = True
 
 
+class ValvePIConfig(_Strict):
+    """Excavator baseline: Γ⁻¹ feed-forward plus PI on each cylinder's velocity error;
+    kp [1/(m/s)], ki [1/m] (kp = ki = 0: feed-forward alone)."""
+
+    kind: Literal["valve_pi"]
+    kp: FloatOrList = 0.0
+    ki: FloatOrList = 0.0
+    feedforward: bool = True
+    characteristic: str | None = None
+
+
 class ComputedTorqueConfig(_Strict):
     """Computed torque with the point-mass model, no δ estimate. kp [1/s²], kd [1/s]."""
 
@@ -112,7 +147,17 @@ class ComputedTorqueConfig(_Strict):
 
 ControllerConfig = Annotated[
     DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig | PIDConfig
-    | ComputedTorqueConfig, Field(discriminator="kind")]
+    | ComputedTorqueConfig | ValvePIConfig, Field(discriminator="kind")]
+
+
+class JoystickConfig(_Strict):
+    """The inverse-Jacobian joystick layer of the excavator (eq 18): speed limit per cylinder
+    [m/s], slow-down distance before a stroke end [m], damping threshold and maximum [m]."""
+
+    max_cylinder_speed: FloatOrList = 0.035
+    end_margin: PositiveFloat = 0.005
+    sigma_threshold: PositiveFloat = 0.03
+    max_damping: PositiveFloat = 0.03
 
 
 # --- reference, sensors, metrics ------------------------------------------------------------
@@ -197,6 +242,7 @@ class Scenario(_Strict):
     duration: PositiveFloat
     sensors: SensorConfig = SensorConfig()
     metrics: MetricsConfig = MetricsConfig()
+    joystick: JoystickConfig | None = None
     seed: int = Field(0, ge=0)
 
     @model_validator(mode="after")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +32,7 @@ class Trajectory:
       wall_time: wall-clock time of the simulation loop [s].
       body_poses: for MuJoCo plants, every body's pose per sample, (N, nbody, 7):
         position [m] then quaternion (w, x, y, z); None otherwise.
+      metrics: the plant's own figures of merit (e.g. the excavator's path errors).
     """
 
     t: NDArray[np.float64]
@@ -40,6 +41,7 @@ class Trajectory:
     diverged_at: float | None
     wall_time: float
     body_poses: NDArray[np.float64] | None = None
+    metrics: Mapping[str, float] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> NDArray[np.float64]:
         return self.series[name].values

@@ -25,6 +25,11 @@ Q_P = PARAMS.pump_flow
 A_P, A_A = PARAMS.piston_area, PARAMS.annulus_area
 #: C_d √(2/ρ) [m²/s per m²·√Pa]: Q = ORIFICE·A·√Δp.
 ORIFICE = PARAMS.discharge_coefficient * math.sqrt(2.0 / PARAMS.oil_density)
+#: One metering edge fully open: Q = METERING·x·√Δp.
+METERING = ORIFICE * PARAMS.metering_area
+#: Meter-out throttling κ = √(A_in³/(A_p³ + A_a³)): supply edge and return edge in series.
+KAPPA_EXTEND = math.sqrt(A_P**3 / (A_P**3 + A_A**3))
+KAPPA_RETRACT = math.sqrt(A_A**3 / (A_P**3 + A_A**3))
 
 
 def solve(s: tuple[float, ...], force: tuple[float, ...] = (0.0, 0.0, 0.0)) -> CircuitState:
@@ -36,6 +41,35 @@ def residual(state: CircuitState) -> float:
     out = (state.bypass_flow + state.metering_flow.sum() + state.relief_flow
            - state.makeup_flow)
     return abs(Q_P - out) / Q_P
+
+
+def openings(s: np.ndarray) -> np.ndarray:
+    """Metering openings x = clip((|s| − d)/(1 − d), 0, 1) [-], (3,)."""
+    dead_zone = np.array(PARAMS.dead_zone)
+    return np.clip((np.abs(s) - dead_zone) / (1 - dead_zone), 0.0, 1.0)
+
+
+def two_edge_velocity(p_supply: float, force: float, x: float,
+                      extend: bool) -> tuple[float, float, float]:
+    """Rod velocity v [m/s] and chamber pressures (P_in, P_out) [Pa] of one cylinder fed
+    at P_s through a supply edge and drained to tank through a return edge, both of area
+    A_m x, from first principles: Q_in = A_in |v| = METERING x √(P_s − P_in),
+    Q_out = A_out |v| = METERING x √P_out and P_A A_p − P_B A_a = F, solved by brentq on
+    P_out. A load that P_s·A_in cannot overcome is held by the check valve (v = 0)."""
+    a_in, a_out, sign = (A_P, A_A, 1.0) if extend else (A_A, A_P, -1.0)
+    gain = METERING * x
+
+    def inlet_pressure(p_out: float) -> float:
+        return p_supply - (a_in / a_out) ** 2 * p_out
+
+    def force_balance(p_out: float) -> float:  # P_in A_in − P_out A_out − (±F), decreasing
+        return inlet_pressure(p_out) * a_in - p_out * a_out - sign * force
+
+    if gain == 0.0 or force_balance(0.0) <= 0.0:
+        return 0.0, p_supply, 0.0
+    p_out = brentq(force_balance, 0.0, (p_supply * a_in + abs(force)) / a_out,
+                   xtol=1e-12, rtol=1e-14)
+    return sign * gain * math.sqrt(p_out) / a_out, inlet_pressure(p_out), p_out
 
 
 def random_cases(n: int, max_force: float, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -159,13 +193,27 @@ def test_characteristic_has_the_dead_zone_and_is_monotone(valve: int, load: floa
 
 
 def test_pump_is_a_flow_source_at_full_stroke() -> None:
-    """|s| = 1 shuts the centre: all of Q_p enters the cylinder, whatever the load
-    pressure below P_r − (Q_p/(C_d √(2/ρ) A_m))² = 9.5 bar."""
-    for pressure in (0.0, 4e5, 9e5):
-        extend = solve((1.0, 0, 0), (pressure * A_P, 0, 0))
-        retract = solve((-1.0, 0, 0), (-pressure * A_A, 0, 0))
-        assert extend.rod_velocity[0] == pytest.approx(Q_P / A_P)
-        assert retract.rod_velocity[0] == pytest.approx(-Q_P / A_A)
+    """|s| = 1 shuts the centre: all of Q_p enters the cylinder, v = Q_p/A_in, for any
+    load pressure P_L within ±Δp of [0, P_r], Δp = (Q_p/(κ C_d √(2/ρ) A_m))² the drop over
+    both edges at Q_p (0.71 bar extending, 1.67 bar retracting): up to P_r − Δp = 9.29 bar
+    extending, 8.33 bar retracting. Above it the relief opens and the rod slows to
+    κ C_d √(2/ρ) A_m √(P_r − P_L)/A_in (below −Δp an overrunning load draws from tank)."""
+    for sign, area, kappa in ((1.0, A_P, KAPPA_EXTEND), (-1.0, A_A, KAPPA_RETRACT)):
+        drop = (Q_P / (kappa * METERING)) ** 2
+        limit = PARAMS.relief_pressure - drop
+        for pressure in (-0.999 * drop, 0.0, 0.5 * limit, 0.999 * limit):
+            state = solve((sign, 0, 0), (sign * pressure * area, 0, 0))
+            assert state.rod_velocity[0] == pytest.approx(sign * Q_P / area, rel=1e-9)
+            assert state.supply_pressure < PARAMS.relief_pressure
+            assert state.bypass_flow == state.relief_flow == state.makeup_flow == 0.0
+        pressure = limit + 0.2e5
+        state = solve((sign, 0, 0), (sign * pressure * area, 0, 0))
+        flow = kappa * METERING * math.sqrt(PARAMS.relief_pressure - pressure)
+        assert state.supply_pressure == PARAMS.relief_pressure
+        assert state.rod_velocity[0] == pytest.approx(sign * flow / area, rel=1e-9)
+        assert state.relief_flow == pytest.approx(Q_P - flow, rel=1e-9)
+    assert 9.28e5 < PARAMS.relief_pressure - (Q_P / (KAPPA_EXTEND * METERING)) ** 2 < 9.30e5
+    assert 8.32e5 < PARAMS.relief_pressure - (Q_P / (KAPPA_RETRACT * METERING)) ** 2 < 8.34e5
 
 
 def test_heavier_load_extends_slower_overrunning_load_retracts_faster() -> None:
@@ -178,16 +226,38 @@ def test_heavier_load_extends_slower_overrunning_load_retracts_faster() -> None:
     assert np.all(np.diff(retract_opposed) > 0.0)
 
 
-def test_extend_retract_ratio_is_the_area_ratio_at_zero_load() -> None:
-    """F = 0: opposite spools see the same orifices and Δp = P_s, so Q is the same and
-    v(−s)/v(s) = −A_p/A_a exactly, at every |s| outside the dead zone."""
-    for x in np.linspace(0.16, 1.0, 43):
-        s = np.full(3, x)
-        extend, retract = solve(tuple(s)), solve(tuple(-s))
-        np.testing.assert_allclose(retract.metering_flow, extend.metering_flow, rtol=1e-12)
-        moving = extend.rod_velocity > 0.0
-        np.testing.assert_allclose(retract.rod_velocity[moving] / extend.rod_velocity[moving],
-                                   -A_P / A_A, rtol=1e-12)
+def test_zero_load_splits_the_pump_flow_by_orifice_gain() -> None:
+    """F = 0: every orifice sees Δp = P_s, so with gains g_i = κ_i C_d √(2/ρ) A_m x_i and
+    g_b = C_d √(2/ρ) A_eff, exactly P_s = (Q_p/Σg)² and Q_i = Q_p g_i/Σg. Retracting
+    meters through κ_r < κ_e, so at partial opening it takes less flow than extending at
+    the same |s|; at full stroke the centre is shut, all of Q_p enters the cylinder and
+    v(−s)/v(s) = −A_p/A_a exactly."""
+    for magnitude in np.linspace(0.16, 1.0, 43):
+        s = np.full(3, magnitude)
+        x = openings(s)
+        centre = (1 - x) ** PARAMS.bypass_exponent
+        bypass = 0.0 if centre.min() == 0 else (
+            ORIFICE * PARAMS.bypass_area / math.sqrt(np.sum(centre**-2)))
+        for sign, kappa, area in ((1.0, KAPPA_EXTEND, A_P), (-1.0, KAPPA_RETRACT, A_A)):
+            gain = kappa * METERING * x
+            state = solve(tuple(sign * s))
+            total = gain.sum() + bypass
+            assert state.supply_pressure == pytest.approx((Q_P / total) ** 2, rel=1e-9)
+            np.testing.assert_allclose(state.metering_flow, Q_P * gain / total, rtol=1e-9,
+                                       atol=1e-20)
+            assert state.bypass_flow == pytest.approx(Q_P * bypass / total, rel=1e-9, abs=1e-20)
+            np.testing.assert_allclose(state.rod_velocity, sign * Q_P * gain / total / area,
+                                       rtol=1e-9, atol=1e-20)
+    s = np.array([0.8, 0.8, 0.8])  # partial: the return edge costs retraction flow
+    extend, retract = solve(tuple(s)), solve(tuple(-s))
+    assert np.all(retract.metering_flow < extend.metering_flow)
+    full = np.eye(3)  # full stroke, one valve at a time: pure flow source
+    for valve in range(3):
+        extend, retract = solve(tuple(full[valve])), solve(tuple(-full[valve]))
+        assert extend.metering_flow[valve] == pytest.approx(Q_P, rel=1e-12)
+        assert retract.metering_flow[valve] == pytest.approx(Q_P, rel=1e-12)
+        assert retract.rod_velocity[valve] / extend.rod_velocity[valve] == pytest.approx(
+            -A_P / A_A, rel=1e-12)
 
 
 def test_a_second_valve_takes_flow_from_the_first() -> None:
@@ -205,10 +275,10 @@ def test_stalled_cylinder_opens_the_relief_valve() -> None:
     assert stalled.supply_pressure == PARAMS.relief_pressure
     np.testing.assert_array_equal(stalled.rod_velocity, 0.0)  # no reverse flow either
     assert stalled.relief_flow == pytest.approx(Q_P)
-    # P_L just under P_r: the orifice passes C_d √(2/ρ) A_m √(P_r − P_L), the relief the rest.
+    # P_L just under P_r: both edges pass κ_e C_d √(2/ρ) A_m √(P_r − P_L), the relief the rest.
     margin = 0.1e5
     creeping = solve((1.0, 0, 0), ((PARAMS.relief_pressure - margin) * A_P, 0, 0))
-    flow = ORIFICE * PARAMS.metering_area * math.sqrt(margin)
+    flow = KAPPA_EXTEND * METERING * math.sqrt(margin)
     assert creeping.supply_pressure == PARAMS.relief_pressure
     assert creeping.rod_velocity[0] == pytest.approx(flow / A_P)
     assert creeping.relief_flow == pytest.approx(Q_P - flow)
@@ -227,18 +297,19 @@ def test_flow_is_conserved_and_pressure_bounded() -> None:
 
 
 def test_supply_pressure_is_the_root_of_the_flow_balance() -> None:
-    """Against a direct brentq on Q_b(P) + Σ Q_i(P) − Q_p, from the orifice equations."""
-    dead_zone = np.array(PARAMS.dead_zone)
+    """Against a direct brentq on Q_b(P) + Σ Q_i(P) − Q_p, from the orifice equations
+    with meter-out: Q_i = κ_i C_d √(2/ρ) A_m x_i √(max(P − P_L,i, 0))."""
     checked = 0
     for s, force in random_cases(500, max_force=100.0, seed=1):
-        x = np.clip((np.abs(s) - dead_zone) / (1 - dead_zone), 0, 1)
+        x = openings(s)
         p_load = np.where(s >= 0, force / A_P, -force / A_A)
+        kappa = np.where(s >= 0, KAPPA_EXTEND, KAPPA_RETRACT)
         centre = (1 - x) ** PARAMS.bypass_exponent
         a_eff = 0.0 if centre.min() == 0 else PARAMS.bypass_area / math.sqrt(np.sum(centre**-2))
 
-        def balance(p: float, x: np.ndarray = x, p_load: np.ndarray = p_load,
-                    a_eff: float = a_eff) -> float:
-            flow = ORIFICE * PARAMS.metering_area * x * np.sqrt(np.maximum(p - p_load, 0))
+        def balance(p: float, gain: np.ndarray = kappa * METERING * x,
+                    p_load: np.ndarray = p_load, a_eff: float = a_eff) -> float:
+            flow = gain * np.sqrt(np.maximum(p - p_load, 0))
             return float(ORIFICE * a_eff * math.sqrt(p) + flow.sum() - Q_P)
 
         state = CIRCUIT.solve(s, force)
@@ -250,11 +321,64 @@ def test_supply_pressure_is_the_root_of_the_flow_balance() -> None:
 
 
 def test_overrunning_loads_beyond_the_pump_draw_from_tank() -> None:
-    """Retracting under a large pushing force: P_B < 0 at every valve; at P_s = 0 the
-    orifices pass more than Q_p and the anti-cavitation checks make up the difference."""
+    """Retracting under a large pushing force: P_L = −F/A_a < 0 at every valve; at P_s = 0
+    the valves, throttled by their return edges, still pass 3 κ_r C_d √(2/ρ) A_m √(F/A_a)
+    > Q_p and the anti-cavitation checks make up the difference."""
     force = 250.0
     state = solve((-1.0, -1.0, -1.0), (force, force, force))
-    flow = ORIFICE * PARAMS.metering_area * math.sqrt(force / A_A)
+    flow = KAPPA_RETRACT * METERING * math.sqrt(force / A_A)
     assert state.supply_pressure == 0.0
     np.testing.assert_allclose(state.metering_flow, flow, rtol=1e-12)
     assert state.makeup_flow == pytest.approx(3 * flow - Q_P)
+
+
+def test_meter_out_holds_back_an_overrunning_load_at_relief_pressure() -> None:
+    """From first principles, at a supply pressure fixed by the relief valve: valve 0 at
+    full stroke against a load above P_r shuts the centre and stalls, so P_s = P_r; valve 1
+    retracts at x = 0.15 with an overrunning (pulling-in) load, valve 2 extends at x = 0.15
+    against a resisting one. Each rod speed is the brentq solution of the two orifices and
+    the force balance (`two_edge_velocity`), with both chambers above tank pressure. A
+    meter-in-only valve would let the overrunning load run away at 1/κ_r = 1.84 times
+    this speed."""
+    x = 0.15
+    d = np.array(PARAMS.dead_zone)
+    s = np.array([1.0, -(d[1] + x * (1 - d[1])), d[2] + x * (1 - d[2])])
+    force = np.array([1.1 * PARAMS.relief_pressure * A_P, 50.0, 120.0])
+    state = CIRCUIT.solve(s, force)
+    assert state.supply_pressure == PARAMS.relief_pressure
+    assert state.bypass_flow == 0.0
+    assert state.rod_velocity[0] == 0.0
+    np.testing.assert_allclose(openings(s), (1.0, x, x), rtol=1e-12)
+    for valve, extend in ((1, False), (2, True)):
+        velocity, p_in, p_out = two_edge_velocity(PARAMS.relief_pressure, force[valve], x,
+                                                  extend)
+        assert p_in > 0.0 and p_out > 0.0  # no chamber cavitates: the equations hold
+        assert state.rod_velocity[valve] == pytest.approx(velocity, rel=1e-9)
+        area = A_P if extend else A_A
+        assert state.metering_flow[valve] == pytest.approx(abs(velocity) * area, rel=1e-9)
+        meter_in = METERING * x * math.sqrt(PARAMS.relief_pressure - state.load_pressure[valve])
+        kappa = KAPPA_EXTEND if extend else KAPPA_RETRACT
+        assert abs(velocity) == pytest.approx(kappa * meter_in / area, rel=1e-9)
+    assert state.rod_velocity[1] < 0.0 < state.rod_velocity[2]
+    assert state.relief_flow == pytest.approx(Q_P - state.metering_flow.sum(), rel=1e-9)
+    assert state.relief_flow > 0.0
+    assert 1.83 < 1.0 / KAPPA_RETRACT < 1.84
+
+
+def test_rod_speed_is_the_two_edge_solution_at_the_solved_supply_pressure() -> None:
+    """Every moving cylinder, over random spools and loads: given the public P_s, the rod
+    velocity equals the first-principles two-edge solution (`two_edge_velocity`); a load
+    P_s cannot overcome stalls the rod."""
+    moving = stalled = 0
+    for s, force in random_cases(300, max_force=100.0, seed=2):
+        state = CIRCUIT.solve(s, force)
+        x = openings(s)
+        for valve in range(3):
+            if x[valve] == 0.0:
+                continue
+            velocity, _, _ = two_edge_velocity(state.supply_pressure, float(force[valve]),
+                                               float(x[valve]), bool(s[valve] >= 0.0))
+            assert state.rod_velocity[valve] == pytest.approx(velocity, rel=1e-8, abs=1e-12)
+            moving += velocity != 0.0
+            stalled += velocity == 0.0
+    assert moving > 200 and stalled > 20

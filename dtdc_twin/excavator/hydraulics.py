@@ -52,7 +52,8 @@ class HydraulicParams:
         60° in 0.12 s = 500°/s, over ±45° of travel for the 1.0–2.0 ms pulses: 500/45.
       discharge_coefficient: C_d [-] of the sharp-edged metering and bypass orifices.
       metering_area: A_m [m²], metering orifice fully open (|s| = 1); 1.2 mm² (Ø 1.24 mm)
-        drops 0.5 bar at Q_p, leaving 9.5 bar for the load.
+        drops 0.5 bar at Q_p; with the return edge the valve costs 0.7 bar extending and
+        1.7 bar retracting, leaving 9.3 and 8.3 bar for the load.
       bypass_area: A_b [m²], one section's centre passage fully open; 2.0 mm² (Ø 1.6 mm)
         gives ~0.5 bar standby pressure through the 3 sections in series.
       bypass_exponent: n [-]; a section's centre passage is A_b (1 − x)^n at metering
@@ -171,8 +172,14 @@ class HydraulicCircuit:
         x_i   = clip((|s_i| − d_i) / (1 − d_i), 0, 1)
         σ_i   = 1/A_p if s_i ≥ 0 else −1/A_a            signed inverse area [1/m²]
         P_L,i = σ_i F_i                                  P_A = F/A_p, P_B = −F/A_a
-        Q_i   = C_d A_m x_i √(2 max(P_s − P_L,i, 0)/ρ)   load-holding check: no reverse flow
+        Q_i   = κ_i C_d A_m x_i √(2 max(P_s − P_L,i, 0)/ρ)   load-holding check: no reverse flow
         v_i   = σ_i Q_i
+
+    κ_i is the meter-out throttling: the spool opens the return edge (the other chamber to
+    tank) as much as the supply edge. With both edges in series and the force balance
+    P_in A_in − P_out A_out = ±F, the rod speed is v = C_d A_m x √(2(P_s A_in ∓ F)/ρ/(A_p³ +
+    A_a³)), i.e. a meter-in orifice scaled by κ = √(A_in³/(A_p³ + A_a³)) (0.84 extending,
+    0.55 retracting here): a load that overruns is held back by the outlet, as on the machine.
 
     The bypass sections, A_b c_i with c_i = (1 − x_i)^n, are in series:
     A_eff = A_b (Σ_i c_i⁻²)^(−1/2) and Q_b = C_d A_eff √(2 P_s/ρ), so any spool at full
@@ -184,8 +191,8 @@ class HydraulicCircuit:
     (no override) holds P_s = P_r and passes Q_r = −g(P_r); if g(0) ≥ 0, overrunning loads
     (P_L < 0) draw more than the pump and anti-cavitation checks feed Q_m = g(0) from tank
     at P_s = 0; otherwise g(P_s) = 0. An overrunning load thus flows faster, a load above
-    P_s stalls its cylinder and a heavier one extends slower; at zero load, opposite spool
-    positions give the same flow, so retracting is faster by A_p/A_a.
+    P_s stalls its cylinder and a heavier one extends slower; at full stroke the centre is
+    shut and the pump a flow source, so retracting is faster by A_p/A_a.
 
     Root finding: g is evaluated at the nodes {P_r} ∪ {P_L of the open orifices} clipped to
     [0, P_r]. On the bracket [a, b] of consecutive nodes with g(a) < 0 ≤ g(b) no orifice
@@ -193,7 +200,7 @@ class HydraulicCircuit:
     slope even for a term opening at a. Newton in w starts at the chord's zero, left of the
     root; its first step lands right of the root and the next ones decrease quadratically.
 
-    Neglected: return-line (meter-out) losses with tank at 0 Pa, leakage, relief override,
+    Neglected: tank-line losses (tank at 0 Pa), leakage, relief override,
     oil compressibility and line dynamics (the flow settles instantly next to the servo).
     """
 
@@ -207,6 +214,9 @@ class HydraulicCircuit:
         self._opening_offset = dead_zone * self._opening_scale
         self._extend_inverse_area = 1.0 / params.piston_area
         self._retract_inverse_area = -1.0 / params.annulus_area
+        cubes = params.piston_area**3 + params.annulus_area**3
+        self._extend_meter_out = math.sqrt(params.piston_area**3 / cubes)
+        self._retract_meter_out = math.sqrt(params.annulus_area**3 / cubes)
 
     def solve(self, s: ArrayLike, force: ArrayLike) -> CircuitState:
         """Steady state of the circuit.
@@ -226,7 +236,8 @@ class HydraulicCircuit:
         else:
             bypass_gain = 0.0
         # Orifices 0–2 meter into the cylinders, orifice 3 is the centre passage.
-        gain = np.concatenate((self._metering_gain * opening, (bypass_gain,)))
+        meter_out = np.where(s >= 0.0, self._extend_meter_out, self._retract_meter_out)
+        gain = np.concatenate((self._metering_gain * meter_out * opening, (bypass_gain,)))
         p_load = np.concatenate((inverse_area * np.asarray(force, dtype=float), (0.0,)))
 
         q_pump, p_relief = self.params.pump_flow, self.params.relief_pressure

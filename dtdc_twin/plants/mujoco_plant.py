@@ -46,10 +46,12 @@ class MujocoPlant:
       measured_sensors: MJCF names of the measured sensors, in sensor_names order.
       filter_time_constant: τ_f [s] of the analog low-pass before sampling, None for none.
       events: things that happen during the run, applied at the physics step at their time.
+      max_chunk: most physics steps between two calls of `_before_chunk` (None: a period).
     """
 
     def __init__(self, model: mujoco.MjModel, period: float, measured_sensors: Sequence[str],
-                 filter_time_constant: float | None, events: Sequence[Event] = ()) -> None:
+                 filter_time_constant: float | None, events: Sequence[Event] = (),
+                 max_chunk: int | None = None) -> None:
         self.model = model
         self.data = mujoco.MjData(model)
         self.period = period
@@ -63,6 +65,7 @@ class MujocoPlant:
         # filter chunk: ≤ τ_f/10 so that the held-input discretization is accurate
         self._chunk = self.nstep if filter_time_constant is None else max(
             1, min(self.nstep, math.floor(filter_time_constant / 10 / model.opt.timestep)))
+        self._chunk = min(self._chunk, max_chunk or self.nstep)
 
     # -- subclass interface -------------------------------------------------------------
 
@@ -71,8 +74,11 @@ class MujocoPlant:
         raise NotImplementedError
 
     def _apply(self, u: Vector) -> None:
-        """Write the held input u into `self.data.ctrl` (or actuator states)."""
+        """Take the input u, held over the coming period (default: into `data.ctrl`)."""
         self.data.ctrl[:] = u
+
+    def _before_chunk(self, n: int) -> None:
+        """Called before each chunk of n physics steps (e.g. to update actuator models)."""
 
     # -- Plant ---------------------------------------------------------------------------
 
@@ -97,6 +103,7 @@ class MujocoPlant:
             n = min(self._chunk, steps - done)
             if self._pending:
                 n = min(n, round(self._pending[0].time / m.opt.timestep) - (k0 + done))
+            self._before_chunk(n)
             mujoco.mj_step(m, d, n)
             done += n
             if self.filter_time_constant is not None:

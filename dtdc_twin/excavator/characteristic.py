@@ -1,0 +1,110 @@
+"""The identified static valve characteristic Γ: PWM command → settled cylinder velocity.
+
+This is the controller's design model of the valves (paper eq 16, Fig. 10), measured on the
+twin by `dtdc_twin.excavator.identification`, never read from the hydraulic truth model.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dtdc_twin.errors import ModelError
+from dtdc_twin.excavator import names
+from dtdc_twin.output import atomic_path
+from dtdc_twin.paths import MODELS_DIR
+
+Vector = np.ndarray
+
+#: The identification shipped with the model, made by `dtdc-twin identify`.
+SHIPPED = MODELS_DIR / "excavator" / "valve_characteristic.csv"
+
+#: |v| below this [m/s] counts as standing still: the dead zone.
+STANDSTILL = 1e-4
+#: |w| [m/s] over which `inverse` ramps from 0 to the dead zone's edge, so that a loop
+#: asking for about nothing does not flip the spool from edge to edge every sample.
+RAMP = 5e-4
+
+
+@dataclass(frozen=True)
+class ValveCharacteristic:
+    """Γ_i(u) per cylinder, a monotone table over the command grid.
+
+    Attributes:
+      u: command grid [-], (M,), increasing from −1 to 1.
+      v: settled cylinder velocity [m/s], (M, 3), non-decreasing in u for each cylinder.
+    """
+
+    u: Vector
+    v: Vector
+
+    def __post_init__(self) -> None:
+        if self.u.ndim != 1 or self.v.shape != (self.u.size, 3) or self.u.size < 3:
+            raise ModelError(f"characteristic: u {self.u.shape} and v {self.v.shape} do not "
+                             "make a (M,) grid with (M, 3) velocities")
+        if np.any(np.diff(self.u) <= 0):
+            raise ModelError("characteristic: u must be strictly increasing")
+        monotone = np.maximum.accumulate(self.v, axis=0)
+        for a in (self.u, monotone):
+            a.setflags(write=False)
+        object.__setattr__(self, "v", monotone)
+        object.__setattr__(self, "_zones", self.dead_zone())
+
+    @property
+    def v_min(self) -> Vector:
+        """Γ(−1) per cylinder [m/s], (3,): the fastest retraction."""
+        return self.v[0].copy()
+
+    @property
+    def v_max(self) -> Vector:
+        """Γ(1) per cylinder [m/s], (3,): the fastest extension."""
+        return self.v[-1].copy()
+
+    def dead_zone(self) -> Vector:
+        """(u_low, u_high) per cylinder, (3, 2): commands between them leave it standing."""
+        out = np.empty((3, 2))
+        for i in range(3):
+            still = np.abs(self.v[:, i]) <= STANDSTILL
+            out[i] = self.u[still].min(), self.u[still].max()
+        return out
+
+    def __call__(self, u: Vector) -> Vector:
+        """Γ(u) [m/s], (3,), for commands u (3,)."""
+        return np.array([np.interp(u[i], self.u, self.v[:, i]) for i in range(3)])
+
+    def inverse(self, w: Vector) -> Vector:
+        """A command u with Γ(u) = w, (3,), across the dead zone: a w > RAMP starts at the
+        dead zone's upper edge, a w < −RAMP at its lower edge; in between u ramps linearly
+        through 0 (Γ = 0 there); beyond the table's range it saturates at ±1."""
+        u = np.zeros(3)
+        for i, (low, high) in enumerate(self._zones):
+            column = self.v[:, i]
+            if w[i] >= RAMP:
+                keep = self.u >= high
+                u[i] = np.interp(w[i], column[keep], self.u[keep])
+            elif w[i] <= -RAMP:
+                keep = self.u <= low
+                u[i] = np.interp(w[i], column[keep], self.u[keep])
+            else:
+                u[i] = (high if w[i] > 0 else -low) * w[i] / RAMP
+        return u
+
+    def save(self, path: str | Path) -> None:
+        with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(["u", *(f"v_{c}" for c in names.HINGES)])
+            for u, v in zip(self.u, self.v, strict=True):
+                writer.writerow([f"{u:.6g}", *(f"{x:.9g}" for x in v)])
+
+    @classmethod
+    def load(cls, path: str | Path) -> ValveCharacteristic:
+        try:
+            rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        except (OSError, ValueError) as exc:
+            raise ModelError(f"{path}: not a valve characteristic table ({exc})") from None
+        if rows.shape[1] != 4:
+            raise ModelError(f"{path}: expected 4 columns (u, v_boom, v_stick, v_bucket)")
+        return cls(rows[:, 0].copy(), rows[:, 1:].copy())

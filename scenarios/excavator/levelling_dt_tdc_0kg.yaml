@@ -1,0 +1,31 @@
+name: levelling_dt_tdc_0kg
+description: >
+  Paper Figs. 11-12: coordinated motion, V_z = 0, Omega = 0 and a V_x profile: a horizontal
+  bucket stroke out (+40 mm/s) and back (-40 mm/s), like a levelling pass. Joystick layer
+  (inverse Jacobian, eq 18) -> cylinder velocity set points -> per-cylinder DT-TDC (eq 16)
+  at T = 0.02 s (50 Hz PWM), desired velocity dynamics first order with 0.04 s (two PWM frames, the best of a
+  sweep of 0.03-0.2 s, see the README); only the
+  displacement sensors are measured. Empty bucket.
+plant:
+  kind: excavator
+  payload_mass: 0.0
+controller:
+  kind: dt_tdc
+reference:
+  kind: first_order
+  time_constant: 0.04
+  discretization: exact
+inputs:
+  vx:
+    kind: piecewise
+    times: [0.0, 1.0, 1.5, 3.5, 4.0, 5.0, 5.5, 7.5, 8.0]
+    values: [0.0, 0.0, 0.04, 0.04, 0.0, 0.0, -0.04, -0.04, 0.0]
+  vz: {kind: constant, value: 0.0}
+  omega: {kind: constant, value: 0.0}
+period: 0.02
+duration: 9.0
+metrics:
+  transient: 0.0
+  tolerance: 0.002
+  final_window: 0.5
+  max_abs_error: 0.5
