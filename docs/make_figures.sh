@@ -27,3 +27,15 @@ done
 $cli sweep $tl/fig3_dt_tdc_0kg.yaml --grid period=0.002,0.005,0.01,0.02,0.05,0.1,0.15,0.2,0.3 \
   --grid plant.payload_mass=0,300 --metric peak_error \
   --csv $out/two_link_period_sweep.csv --png $out/two_link_period_sweep.png
+
+ex=scenarios/excavator
+$cli identify $ex/hold_payload.yaml --set plant.payload_mass=0 \
+  --out models/excavator/valve_characteristic.csv --png $out/fig10_valve_characteristic.png
+$cli compare $ex/levelling_dt_tdc_0kg.yaml $ex/levelling_dt_tdc_payload.yaml \
+  --png $out/fig11_12_levelling.png
+$cli compare $ex/levelling_dt_tdc_0kg.yaml $ex/levelling_pi_0kg.yaml \
+  $ex/levelling_feedforward_0kg.yaml --png $out/excavator_baselines.png
+$cli compare $ex/digging_dt_tdc.yaml $ex/digging_pi.yaml --png $out/excavator_digging.png
+$cli compare $ex/hold_payload.yaml --png $out/excavator_hold.png
+$cli sweep $ex/levelling_dt_tdc_0kg.yaml --grid reference.time_constant=0.03,0.05,0.08,0.1,0.15,0.2 \
+  --csv $out/excavator_tau_sweep.csv

@@ -112,13 +112,15 @@ def _run(args: argparse.Namespace) -> int:
     trajectory = run(sc, source, parts)
     summary = summarize(trajectory, sc.metrics)
     if out is not None or args.spawn:
-        content = recording.RecordingContent(sc.name, scenario.dump(sc), versions(),
-                                             summary.as_dict(),
-                                             model=getattr(parts.plant, "model", None))
+        content = recording.RecordingContent(
+            sc.name, scenario.dump(sc), versions(), summary.as_dict(),
+            views=getattr(parts.plant, "views", recording.DEFAULT_VIEWS),
+            model=getattr(parts.plant, "model", None))
         recording.write(trajectory, content, out, spawn=args.spawn)
     if args.png is not None:
-        from dtdc_twin.plots import plot_runs
-        plot_runs([(sc.name, trajectory)], args.png)
+        from dtdc_twin.plots import RUN_PANELS, plot_runs
+        plot_runs([(sc.name, trajectory)], args.png,
+                  getattr(parts.plant, "views", RUN_PANELS))
     if args.json:
         print(json.dumps({"scenario": sc.name, **summary.as_dict(),
                           "recording": str(out) if out else None}, indent=2))
@@ -132,23 +134,27 @@ def _run(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     from dtdc_twin import scenario
+    from dtdc_twin.assemble import assemble
     from dtdc_twin.metrics import summarize
     from dtdc_twin.runner import run
 
     loaded = [(str(p), scenario.load(p, args.overrides)) for p in args.scenarios]
     if args.png is not None:
         check_writable(args.png, ".png", "--png")
-    runs = [(sc.name, run(sc, source), sc) for source, sc in loaded]
+    assemblies = [assemble(sc, source) for source, sc in loaded]
+    runs = [(sc.name, run(sc, source, parts), sc)
+            for (source, sc), parts in zip(loaded, assemblies, strict=True)]
     rows = [{"scenario": name, **summarize(tr, sc.metrics).as_dict()} for name, tr, sc in runs]
     if args.png is not None:
-        from dtdc_twin.plots import plot_runs
-        plot_runs([(name, tr) for name, tr, _ in runs], args.png)
+        from dtdc_twin.plots import RUN_PANELS, plot_runs
+        plot_runs([(name, tr) for name, tr, _ in runs], args.png,
+                  getattr(assemblies[0].plant, "views", RUN_PANELS))
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
         columns = ["scenario", "status", "peak_error", "peak_error_after", "rms_error_after",
-                   "final_error", "control_peak"]
-        print(_table([{c: r[c] for c in columns} for r in rows], title="comparison"))
+                   "final_error", "control_peak", *_extra_columns(rows)]
+        print(_table([{c: r.get(c, "") for c in columns} for r in rows], title="comparison"))
     return 0
 
 
@@ -212,7 +218,8 @@ def _sweep(args: argparse.Namespace) -> int:
     rows = sweep(sc, grid, source, on_row=None if args.json else _progress(grid))
     if args.csv is not None:
         with atomic_path(args.csv) as tmp, tmp.open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            fields = list(dict.fromkeys(key for row in rows for key in row))
+            writer = csv.DictWriter(f, fieldnames=fields)
             writer.writeheader()
             writer.writerows(rows)
     if args.png is not None:
@@ -224,10 +231,19 @@ def _sweep(args: argparse.Namespace) -> int:
         print(json.dumps(rows, indent=2))
     else:
         columns = [*grid, "status", "peak_error", "peak_error_after", "rms_error",
-                   "final_error", "control_peak"]
+                   "final_error", "control_peak", *_extra_columns(rows)]
         print(_table([{c: r.get(c, "") for c in columns} for r in rows],
                      title=f"{sc.name}: sweep of {', '.join(grid)}"))
     return 0
+
+
+def _extra_columns(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The plant-specific metrics present in any row (those not in every `Summary`)."""
+    from dtdc_twin.metrics import Summary
+
+    common = set(Summary.__dataclass_fields__)
+    return list(dict.fromkeys(k for r in rows for k in r if k.startswith(("peak_", "rms_"))
+                              and k not in common))
 
 
 def _progress(grid: dict[str, list[Any]]) -> Any:

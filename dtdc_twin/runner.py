@@ -89,10 +89,11 @@ def run(scenario: Scenario, source: str = "scenario",
     status = "diverged" if diverged_at is not None else "completed"
     trajectory = Trajectory(t[rows], series, status, diverged_at, wall_time,
                             None if poses is None else poses[rows])
-    plant_metrics = getattr(plant, "metrics", None)
-    if plant_metrics is not None:
-        trajectory = dataclasses.replace(trajectory, metrics=plant_metrics(trajectory,
-                                                                            reference))
+    analyse = getattr(plant, "analyse", None)
+    if analyse is not None:
+        metrics, derived = analyse(trajectory, reference)
+        trajectory = dataclasses.replace(trajectory, metrics=metrics,
+                                         series={**trajectory.series, **derived})
     if diverged_at is None and final_error(trajectory, scenario.metrics) <= \
             scenario.metrics.tolerance:
         trajectory = dataclasses.replace(trajectory, status="converged")

@@ -26,11 +26,12 @@ def test_every_shipped_scenario_loads_and_assembles(path: Path) -> None:
 @pytest.mark.parametrize(("override", "expected"), [
     ("controller.gian=1",
      "--set controller.gian=1: controller.gian: unknown key in controller "
-     "(allowed: kind, gain)"),
+     "(allowed: kind, gain, characteristic)"),
     ("colour=red", "--set colour=red: colour: unknown key (allowed: name, description, "
-     "plant, controller, reference, inputs, period, duration, sensors, metrics, seed)"),
+     "plant, controller, reference, inputs, period, duration, sensors, metrics, joystick, "
+     "seed)"),
     ("controller.kind=lqr", "--set controller.kind=lqr: controller.kind: unknown kind "
-     "'lqr' (allowed: dt_tdc, continuous_tdc, naive_tdc, pid, computed_torque)"),
+     "'lqr' (allowed: dt_tdc, continuous_tdc, naive_tdc, pid, computed_torque, valve_pi)"),
     ("period=fast", "--set period=fast: period: must be a valid number, unable to parse "
      "string as a number, got 'fast'"),
     ("period=-0.1", "--set period=-0.1: period: must be greater than 0"),
@@ -49,7 +50,7 @@ def test_every_shipped_scenario_loads_and_assembles(path: Path) -> None:
     ("metrics.final_window=100", "--set metrics.final_window=100: metrics.final_window: "
      "must not exceed duration (8.0 s)"),
     ("plant.kind=four_link", "--set plant.kind=four_link: plant.kind: unknown kind "
-     "'four_link' (allowed: first_order, two_link_arm)"),
+     "'four_link' (allowed: first_order, two_link_arm, excavator)"),
 ])
 def test_bad_values_name_file_key_and_what_is_allowed(override: str, expected: str) -> None:
     with pytest.raises(ScenarioError) as info:

@@ -7,7 +7,7 @@ twin by `dtdc_twin.excavator.identification`, never read from the hydraulic trut
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +40,7 @@ class ValveCharacteristic:
 
     u: Vector
     v: Vector
+    _zones: Vector = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.u.ndim != 1 or self.v.shape != (self.u.size, 3) or self.u.size < 3:

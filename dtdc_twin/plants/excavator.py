@@ -20,7 +20,7 @@ from dtdc_twin.plants.base import Vector
 from dtdc_twin.plants.mujoco_plant import MujocoPlant
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.signals import Signal
-from dtdc_twin.trajectory import Trajectory
+from dtdc_twin.trajectory import Series, Trajectory
 
 _BAR = 1e5
 _L_PER_MIN = 1e3 * 60.0
@@ -56,6 +56,18 @@ class ExcavatorPlant(MujocoPlant):
     input_names: tuple[str, ...] = ("u_boom", "u_stick", "u_bucket")
     sensor_names: tuple[str, ...] = ("s_boom", "s_stick", "s_bucket")
     tracked_names: tuple[str, ...] = ("vx", "vz", "omega")
+    #: plot views for recordings and figures: title → series
+    views: tuple[tuple[str, tuple[str, ...]], ...] = (
+        ("Bucket velocity vs joystick (desired)", ("tracked", "desired")),
+        ("Cylinder velocity: set point, measured, true",
+         ("controller/setpoint", "controller/velocity", "truth/cylinder_velocity")),
+        ("PWM command and spool", ("control", "truth/spool")),
+        ("Tip path vs commanded", ("path/tip", "path/commanded")),
+        ("Path error", ("path/error",)),
+        ("Flows [L/min]", ("truth/flow",)),
+        ("Pressures [bar]", ("truth/pressure",)),
+        ("External force and δ̂", ("truth/disturbance", "controller/delta_hat")),
+    )
     truth_groups: Mapping[str, tuple[str, ...]] = MappingProxyType({
         "disturbance": ("fx", "fz"),  # external force at the tip [N]
         "cylinder_velocity": ("boom", "stick", "bucket"),  # [m/s]
@@ -92,9 +104,10 @@ class ExcavatorPlant(MujocoPlant):
         self._u = np.zeros(3)
         self._velocity = np.zeros(6)
 
-    def metrics(self, trajectory: Trajectory, reference: LinearReference) -> dict[str, float]:
-        """The excavator's own figures of merit (`excavator_metrics`)."""
-        return excavator_metrics(trajectory, reference)
+    def analyse(self, trajectory: Trajectory, reference: LinearReference
+                ) -> tuple[dict[str, float], dict[str, Series]]:
+        """The excavator's own metrics and path series (`excavator_analysis`)."""
+        return excavator_analysis(trajectory, reference)
 
     def _initial_state(self) -> None:
         set_configuration(self.model, self.data, self.q0)
@@ -145,8 +158,9 @@ class ExcavatorPlant(MujocoPlant):
             [x, z, phi], [violation]])
 
 
-def excavator_metrics(trajectory: Trajectory, reference: LinearReference) -> dict[str, float]:
-    """The excavator's figures of merit, from the truth.
+def excavator_analysis(trajectory: Trajectory, reference: LinearReference
+                       ) -> tuple[dict[str, float], dict[str, Series]]:
+    """The excavator's figures of merit and path series, from the truth.
 
     - the bucket path against the commanded one, tip(0) + Σ T·v_d (v_d the desired
       Cartesian velocity): the peak distance in the arm plane, the peak vertical deviation
@@ -154,11 +168,17 @@ def excavator_metrics(trajectory: Trajectory, reference: LinearReference) -> dic
     - per cylinder, the RMS of the true velocity against the joystick set points passed
       through the desired velocity dynamics [m/s];
     - the peak loop-closure violation [m].
+
+    Series: ``path/tip`` and ``path/commanded`` (x, z [m]), ``path/error`` (x, z [m],
+    φ [rad]).
     """
     T = reference.period
     tip, desired = trajectory["truth/tip"], trajectory["desired"]
     commanded = tip[0] + np.vstack([np.zeros((1, 3)), np.cumsum(desired[:-1], axis=0) * T])
     path = tip - commanded
+    series = {"path/tip": Series(("x", "z"), tip[:, :2]),
+              "path/commanded": Series(("x", "z"), commanded[:, :2]),
+              "path/error": Series(("x", "z", "phi"), path)}
     out = {
         "peak_path_error": float(np.max(np.hypot(path[:, 0], path[:, 1]))),
         "peak_levelling_error": float(np.max(np.abs(path[:, 1]))),
@@ -171,7 +191,7 @@ def excavator_metrics(trajectory: Trajectory, reference: LinearReference) -> dic
         rms = np.sqrt(np.mean((velocity - target) ** 2, axis=0))
         out |= {f"rms_velocity_error_{c}": float(e) for c, e in zip(names.HINGES, rms,
                                                                     strict=True)}
-    return out
+    return out, series
 
 
 def _loop_violation(model: mujoco.MjModel, data: mujoco.MjData, loops: np.ndarray) -> float:

@@ -1,0 +1,141 @@
+"""The excavator twin under the two-stage controller (paper §5, Figs. 10–12): the
+identified characteristic, the per-cylinder DT-TDC of eq (16), coordinated motion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtdc_twin import scenario
+from dtdc_twin.assemble import assemble, build_excavator
+from dtdc_twin.controllers.cylinder import CylinderTDC, JoystickCascade
+from dtdc_twin.errors import ScenarioError
+from dtdc_twin.excavator.characteristic import RAMP, SHIPPED, ValveCharacteristic
+from dtdc_twin.excavator.identification import identify
+from dtdc_twin.paths import SCENARIOS_DIR
+from dtdc_twin.reference import LinearReference
+from dtdc_twin.scenario import ExcavatorPlantConfig
+from tests.helpers import run_file
+
+EXCAVATOR = SCENARIOS_DIR / "excavator"
+GAMMA = ValveCharacteristic.load(SHIPPED)
+
+
+def extras(name: str, *overrides: str) -> dict[str, float]:
+    _, tr = run_file(EXCAVATOR / f"{name}.yaml", *overrides)
+    assert tr.status == "converged"
+    return dict(tr.metrics)
+
+
+def test_shipped_characteristic_is_what_identify_measures() -> None:
+    """`dtdc-twin identify` on the shipped twin (empty bucket, home pose) regenerates the
+    table the controllers use: the design model is a measurement, not the truth model."""
+    sc = scenario.load(EXCAVATOR / "hold_payload.yaml", ["plant.payload_mass=0"])
+    assert isinstance(sc.plant, ExcavatorPlantConfig)
+    config = sc.plant
+    fresh = identify(lambda: build_excavator(config, sc.period, None, "test"), sc.period)
+    np.testing.assert_allclose(fresh.u, GAMMA.u)
+    np.testing.assert_allclose(fresh.v, GAMMA.v, atol=1e-8)
+
+
+def test_characteristic_has_dead_zones_and_an_inverse_across_them() -> None:
+    zones = GAMMA.dead_zone()
+    assert np.all(zones[:, 0] < 0) and np.all(zones[:, 1] > 0)
+    assert np.all(GAMMA.v_min < -0.03) and np.all(GAMMA.v_max > 0.03)
+    for w in (0.004, 0.02, -0.004, -0.03):
+        target = np.full(3, w)
+        np.testing.assert_allclose(GAMMA(GAMMA.inverse(target)), target, atol=1e-9)
+    np.testing.assert_array_equal(GAMMA.inverse(np.zeros(3)), np.zeros(3))
+    small = GAMMA.inverse(np.full(3, RAMP / 2))
+    np.testing.assert_allclose(small, zones[:, 1] / 2)  # ramps to the edge, no flip-flop
+
+
+def test_cylinder_tdc_is_an_integrator_in_the_gamma_domain() -> None:
+    """Eq (16) in the general form with F = a, G = 1 − a, K = 0:
+    w(k) = w(k−1) + (1 − a)[v_sp(k) − v(k)], u = Γ⁻¹(w)."""
+    T = 0.02
+    reference = LinearReference.first_order([0.04] * 3, T, "exact")
+    a = float(np.exp(-T / 0.04))
+    loop = CylinderTDC(GAMMA, reference)
+    rng = np.random.default_rng(1)
+    w_prev = None
+    for _ in range(10):
+        v, sp = rng.uniform(-0.01, 0.01, 3), rng.uniform(-0.02, 0.02, 3)
+        u = loop.step(v, sp)
+        w = loop.diagnostics["w"]
+        if w_prev is None:
+            np.testing.assert_allclose(w, a * v + (1 - a) * sp)  # δ(−1) = 0
+        else:
+            expected = np.clip(w_prev + (1 - a) * (sp - v), GAMMA.v_min, GAMMA.v_max)
+            np.testing.assert_allclose(w, expected, atol=1e-15)
+        np.testing.assert_allclose(u, GAMMA.inverse(w))
+        w_prev = w
+
+
+def test_hold_with_payload_the_bucket_does_not_move() -> None:
+    m = extras("hold_payload")
+    assert m["peak_path_error"] < 5e-4  # [m] over 10 s, 0.2 kg in the bucket
+    assert m["peak_bucket_angle_drift"] < 2e-3
+
+
+@pytest.mark.parametrize("name", ["levelling_dt_tdc_0kg", "levelling_dt_tdc_payload"])
+def test_levelling_pass_keeps_the_bucket_level(name: str) -> None:
+    """A horizontal stroke of 80 mm out and back: the tip stays within 8 mm of the commanded
+    line, the bucket within 0.02 rad of its angle, the loops closed to 0.1 mm."""
+    m = extras(name)
+    assert m["peak_levelling_error"] < 0.008
+    assert m["peak_path_error"] < 0.012
+    assert m["peak_bucket_angle_drift"] < 0.02
+    assert m["peak_loop_violation"] < 1e-4
+    for cylinder in ("boom", "stick", "bucket"):
+        assert m[f"rms_velocity_error_{cylinder}"] < 0.0012  # [m/s]
+
+
+def test_dt_tdc_beats_the_feedforward_and_pi_baselines() -> None:
+    dt = extras("levelling_dt_tdc_0kg")
+    ff = extras("levelling_feedforward_0kg")
+    pi = extras("levelling_pi_0kg")
+    assert dt["peak_path_error"] < ff["peak_path_error"] / 5
+    assert dt["peak_bucket_angle_drift"] < ff["peak_bucket_angle_drift"] / 10
+    assert dt["peak_path_error"] < pi["peak_path_error"]
+    assert dt["peak_bucket_angle_drift"] < pi["peak_bucket_angle_drift"]
+
+
+def test_digging_force_is_rejected() -> None:
+    dt, pi = extras("digging_dt_tdc"), extras("digging_pi")
+    assert dt["peak_path_error"] < 0.008
+    assert dt["peak_path_error"] < pi["peak_path_error"]
+    _, without = run_file(EXCAVATOR / "digging_dt_tdc.yaml", "plant.tip_force=null")
+    assert without.metrics["peak_path_error"] < dt["peak_path_error"]  # the force did act
+
+
+def test_controller_is_the_two_stage_cascade_on_strokes_only() -> None:
+    sc = scenario.load(EXCAVATOR / "levelling_dt_tdc_0kg.yaml")
+    parts = assemble(sc, "test")
+    assert isinstance(parts.controller, JoystickCascade)
+    assert isinstance(parts.controller.loop, CylinderTDC)
+    assert parts.plant.sensor_names == ("s_boom", "s_stick", "s_bucket")
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ("plant.hydraulics={pump_flw: 1e-5}", r"plant\.hydraulics\.pump_flw: unknown key in "
+     r"plant\.hydraulics \(allowed: bore, bypass_area"),
+    ("plant.hydraulics={pump_flow: -1}", r"plant\.hydraulics: pump_flow must be positive"),
+    ("plant.hydraulic_substeps=3", r"plant\.hydraulic_substeps: hydraulic substeps 3 must "
+     r"divide the 20 physics steps of a period"),
+    ("controller.characteristic=nowhere.csv", r"controller\.characteristic: nowhere\.csv: "
+     r"not a valve characteristic table"),
+    ("controller={kind: pid, kp: 1}", r"controller\.kind: 'pid' is not available for plant "
+     r"excavator \(allowed: dt_tdc, valve_pi\)"),
+])
+def test_bad_excavator_input(override: str, message: str) -> None:
+    sc = scenario.load(EXCAVATOR / "levelling_dt_tdc_0kg.yaml", [override])
+    with pytest.raises(ScenarioError, match=message):
+        assemble(sc, "levelling.yaml")
+
+
+def test_joystick_section_is_refused_elsewhere() -> None:
+    path = SCENARIOS_DIR / "first_order" / "fig2_dt_tdc_T004.yaml"
+    sc = scenario.load(path, ["joystick={max_cylinder_speed: 0.02}"])
+    with pytest.raises(ScenarioError, match=r"joystick: only the excavator has a joystick"):
+        assemble(sc, str(path))
