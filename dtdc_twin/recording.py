@@ -29,7 +29,7 @@ TIMELINE = "sim_time"
 
 #: Plot views of the default blueprint: title → series shown in it (those that exist).
 DEFAULT_VIEWS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("State vs desired", ("tracked", "desired", "measured")),
+    ("State vs desired", ("tracked", "desired", "measured", "input")),
     ("Tracking error", ("error",)),
     ("Control", ("control", "truth/torque")),
     ("Disturbance and its estimate", ("truth/disturbance", "controller/delta_hat")),
@@ -103,7 +103,9 @@ def write(trajectory: Trajectory, content: RecordingContent, path: str | Path | 
         _log(rec, trajectory, content)
         if with_scene:
             assert content.model is not None and trajectory.body_poses is not None
-            _log_scene(rec, content.model, trajectory.t, trajectory.body_poses)
+            paths = {name: s.values for name, s in trajectory.series.items()
+                     if name.startswith("path/")}
+            _log_scene(rec, content.model, trajectory.t, trajectory.body_poses, paths)
         rec.flush()
         rec.disconnect()
 
@@ -127,9 +129,10 @@ def _log(rec: rr.RecordingStream, trajectory: Trajectory, content: RecordingCont
 
 
 def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, t: np.ndarray,
-               poses: np.ndarray) -> None:
+               poses: np.ndarray, paths: Mapping[str, np.ndarray]) -> None:
     """Each visible geom once (static, in its body's frame), then every moving body's pose
-    per sample as `Transform3D` columns. MuJoCo quaternions are wxyz, Rerun's xyzw."""
+    per sample as `Transform3D` columns (MuJoCo quaternions are wxyz, Rerun's xyzw); the
+    tip path and the commanded one as static lines when the trajectory has them."""
     index = [rr.TimeColumn(TIMELINE, duration=t)]
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     for body in range(1, model.nbody):
@@ -141,6 +144,12 @@ def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, t: np.ndarray,
         else:
             rec.send_columns(path, indexes=index, columns=rr.Transform3D.columns(
                 translation=poses[:, body, :3], quaternion=_xyzw(poses[:, body, 3:])))
+    if "path/tip" in paths:
+        for name, color in (("path/tip", (230, 120, 20)), ("path/commanded", (40, 120, 220))):
+            xz = paths[name]
+            line = np.column_stack([xz[:, 0], np.zeros(len(xz)), xz[:, 1]])
+            rec.log(f"/world/{name}", rr.LineStrips3D([line], colors=[color], radii=0.002),
+                    static=True)
     for geom in range(model.ngeom):
         body = model.geom_bodyid[geom]
         archetype = _geom_archetype(model, geom)

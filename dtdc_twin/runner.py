@@ -79,6 +79,7 @@ def run(scenario: Scenario, source: str = "scenario",
         columns = slice(start_column, start_column + len(channels))
         series[f"truth/{group}"] = Series(channels, buffers["truth"][rows, columns])
         start_column += len(channels)
+    series["input"] = Series(tuple(plant.tracked_names), r[rows])
     series["desired"] = Series(tuple(plant.tracked_names), desired[rows])
     series["error"] = Series(tuple(plant.tracked_names),
                              series["tracked"].values - desired[rows])

@@ -13,6 +13,7 @@ from pathlib import Path
 from types import UnionType
 from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
+import numpy as np
 import yaml
 from pydantic import (
     BaseModel,
@@ -226,6 +227,39 @@ class MetricsConfig(_Strict):
     max_abs_error: PositiveFloat = 10.0
 
 
+class UniformUncertainty(_Strict):
+    """The scenario key `key` drawn uniformly from [low, high] per Monte-Carlo sample."""
+
+    key: str = Field(min_length=1)
+    kind: Literal["uniform"]
+    low: float
+    high: float
+
+    @model_validator(mode="after")
+    def _ordered(self) -> UniformUncertainty:
+        if self.high < self.low:
+            raise ValueError(f"high ({self.high}) must not be below low ({self.low})")
+        return self
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return float(rng.uniform(self.low, self.high))
+
+
+class NormalUncertainty(_Strict):
+    """The scenario key `key` drawn from N(mean, std²) per Monte-Carlo sample."""
+
+    key: str = Field(min_length=1)
+    kind: Literal["normal"]
+    mean: float
+    std: NonNegativeFloat
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return float(rng.normal(self.mean, self.std))
+
+
+Uncertainty = Annotated[UniformUncertainty | NormalUncertainty, Field(discriminator="kind")]
+
+
 # --- the scenario -------------------------------------------------------------------------
 
 
@@ -243,6 +277,7 @@ class Scenario(_Strict):
     sensors: SensorConfig = SensorConfig()
     metrics: MetricsConfig = MetricsConfig()
     joystick: JoystickConfig | None = None
+    uncertainty: tuple[Uncertainty, ...] = ()
     seed: int = Field(0, ge=0)
 
     @model_validator(mode="after")

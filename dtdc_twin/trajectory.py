@@ -24,7 +24,8 @@ class Trajectory:
     Attributes:
       t: sample times t_k = k·T [s], (N,).
       series: name → Series, each with N rows. Always present: ``measured`` (what the
-        controller got), ``tracked`` (truth), ``desired`` (reference-model output), ``error``
+        controller got), ``tracked`` (truth), ``input`` (the reference input r, e.g. the
+        joystick), ``desired`` (reference-model output), ``error``
         (tracked − desired), ``control`` (u(k), held over [t_k, t_k+1)), ``truth/<group>``; plus
         ``controller/<name>`` diagnostics and plant extras.
       status: ``converged``, ``completed`` or ``diverged``.

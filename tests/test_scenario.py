@@ -29,7 +29,7 @@ def test_every_shipped_scenario_loads_and_assembles(path: Path) -> None:
      "(allowed: kind, gain, characteristic)"),
     ("colour=red", "--set colour=red: colour: unknown key (allowed: name, description, "
      "plant, controller, reference, inputs, period, duration, sensors, metrics, joystick, "
-     "seed)"),
+     "uncertainty, seed)"),
     ("controller.kind=lqr", "--set controller.kind=lqr: controller.kind: unknown kind "
      "'lqr' (allowed: dt_tdc, continuous_tdc, naive_tdc, pid, computed_torque, valve_pi)"),
     ("period=fast", "--set period=fast: period: must be a valid number, unable to parse "

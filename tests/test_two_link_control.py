@@ -116,3 +116,12 @@ def test_baselines_are_refused_on_the_first_order_plant() -> None:
     with pytest.raises(ScenarioError, match=r"controller\.kind: 'pid' is not available for "
                        r"plant first_order \(allowed: dt_tdc, continuous_tdc, naive_tdc\)"):
         assemble(sc, str(path))
+
+
+def test_dt_tdc_copes_with_filtered_noisy_quantized_sensors() -> None:
+    """An analog low-pass (5 ms) before sampling, 0.2 mrad noise, 0.1 mrad encoder steps."""
+    _, tr = run_file(DT_TDC, "plant.payload_mass=300", "sensors.lowpass_time_constant=0.005",
+                     "sensors.noise_std=0.0002", "sensors.quantization=0.0001")
+    assert tr.status == "converged"
+    assert np.abs(tr["error"]).max() < 0.04
+    assert not np.array_equal(tr["measured"], tr["tracked"])

@@ -58,7 +58,7 @@ class ExcavatorPlant(MujocoPlant):
     tracked_names: tuple[str, ...] = ("vx", "vz", "omega")
     #: plot views for recordings and figures: title → series
     views: tuple[tuple[str, tuple[str, ...]], ...] = (
-        ("Bucket velocity vs joystick (desired)", ("tracked", "desired")),
+        ("Bucket velocity vs joystick", ("tracked", "desired", "input")),
         ("Cylinder velocity: set point, measured, true",
          ("controller/setpoint", "controller/velocity", "truth/cylinder_velocity")),
         ("PWM command and spool", ("control", "truth/spool")),
