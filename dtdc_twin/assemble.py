@@ -95,6 +95,7 @@ def assemble(scenario: Scenario, source: str = "scenario") -> Assembly:
     if isinstance(plant, ExcavatorPlant):
         controller = _excavator_controller(scenario, reference, plant, source)
     else:
+        assert design is not None
         controller = _controller(scenario, design, reference, plant, source)
     return Assembly(plant, controller, reference)
 
@@ -104,7 +105,8 @@ def reference_inputs(scenario: Scenario, plant: Plant, t: np.ndarray) -> np.ndar
     return np.stack([scenario.inputs[name](t) for name in plant.tracked_names], axis=1)
 
 
-def _plant(scenario: Scenario, source: str) -> tuple[Plant, _Design]:
+def _plant(scenario: Scenario, source: str) -> tuple[Plant, _Design | None]:
+    """The plant and, for the plants whose controllers take one, the design model."""
     config = scenario.plant
     tau = scenario.sensors.lowpass_time_constant
     if isinstance(config, FirstOrderPlantConfig):
@@ -128,8 +130,7 @@ def _plant(scenario: Scenario, source: str) -> tuple[Plant, _Design]:
                                 f"(allowed: q1 in [{lo[0]}, {hi[0]}], q2 in [{lo[1]}, {hi[1]}])")
         model = two_link.manipulator_design_model(arm, arm_plant.u_min, arm_plant.u_max)
         return arm_plant, _Design(model, arm)
-    return build_excavator(config, scenario.period, tau, source), _Design(
-        first_order.DESIGN_MODEL)
+    return build_excavator(config, scenario.period, tau, source), None
 
 
 def build_excavator(config: ExcavatorPlantConfig, period: float, tau: float | None,

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from dtdc_twin import __version__
-from dtdc_twin.errors import DtdcError
+from dtdc_twin.errors import DtdcError, OutputError
 from dtdc_twin.output import atomic_path, check_writable
 
 EXIT_USAGE = 2
@@ -68,6 +68,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--settle", type=float, default=0.3, help="settling time [s]")
     p.add_argument("--window", type=float, default=0.1, help="averaging window [s]")
     p.set_defaults(command=_identify)
+
+    p = sub.add_parser("report", help="regenerate every reproduced paper figure and its numbers")
+    p.add_argument("--out", type=Path, default=Path("docs/figures"),
+                   help="folder for the PNGs and report.md (default: docs/figures)")
+    p.set_defaults(command=_report)
 
     p = sub.add_parser("check", parents=[overrides], help="validate scenarios without running")
     p.add_argument("scenarios", type=Path, nargs="+")
@@ -189,6 +194,16 @@ def _identify(args: argparse.Namespace) -> int:
         print(f"  {name:<6} dead zone u in [{zones[i, 0]:+.2f}, {zones[i, 1]:+.2f}], "
               f"v from {characteristic.v_min[i] * 1e3:+.1f} to "
               f"{characteristic.v_max[i] * 1e3:+.1f} mm/s")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from dtdc_twin.report import generate
+
+    if args.out.exists() and not args.out.is_dir():
+        raise OutputError(f"--out {args.out}: not a folder")
+    page = generate(args.out, lambda title: print(f"  {title}", file=sys.stderr, flush=True))
+    print(f"report: {page}")
     return 0
 
 

@@ -44,6 +44,7 @@ class DiscreteTDC:
         if self.gain.shape != (n, n):
             raise ValueError(f"gain must be ({n}, {n}), got {self.gain.shape}")
         self._F_minus_I = reference.F - np.eye(n)
+        self._feedback = bool(np.any(self.gain))
         self.reset()
 
     def reset(self) -> None:
@@ -60,8 +61,10 @@ class DiscreteTDC:
         if self._x_d is None:
             self._x_d = x.copy()
         f, B = self.model.f(x), self.model.B(x)
-        rho = ((self.gain @ (x - self._x_d) + self._F_minus_I @ x
-                + self.reference.G @ r) / T - f - self._delta)
+        target = self._F_minus_I @ x + self.reference.G @ r
+        if self._feedback:
+            target += self.gain @ (x - self._x_d)
+        rho = target / T - f - self._delta
         u = self.model.solve(x, B, rho)
         self._x_prev = x.copy()
         self._drift_prev = f + B @ u

@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -41,6 +42,7 @@ class ValveCharacteristic:
     u: Vector
     v: Vector
     _zones: Vector = field(init=False, repr=False, compare=False)
+    _branches: tuple[Any, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.u.ndim != 1 or self.v.shape != (self.u.size, 3) or self.u.size < 3:
@@ -52,7 +54,14 @@ class ValveCharacteristic:
         for a in (self.u, monotone):
             a.setflags(write=False)
         object.__setattr__(self, "v", monotone)
-        object.__setattr__(self, "_zones", self.dead_zone())
+        zones = self.dead_zone()
+        object.__setattr__(self, "_zones", zones)
+        # per cylinder, the (v, u) tables of the retract and extend branches, for `inverse`
+        branches = tuple(
+            ((monotone[self.u <= low, i], self.u[self.u <= low]),
+             (monotone[self.u >= high, i], self.u[self.u >= high]))
+            for i, (low, high) in enumerate(zones))
+        object.__setattr__(self, "_branches", branches)
 
     @property
     def v_min(self) -> Vector:
@@ -81,16 +90,14 @@ class ValveCharacteristic:
         dead zone's upper edge, a w < −RAMP at its lower edge; in between u ramps linearly
         through 0 (Γ = 0 there); beyond the table's range it saturates at ±1."""
         u = np.zeros(3)
-        for i, (low, high) in enumerate(self._zones):
-            column = self.v[:, i]
-            if w[i] >= RAMP:
-                keep = self.u >= high
-                u[i] = np.interp(w[i], column[keep], self.u[keep])
-            elif w[i] <= -RAMP:
-                keep = self.u <= low
-                u[i] = np.interp(w[i], column[keep], self.u[keep])
+        for i, wi in enumerate(w.tolist()):
+            if wi >= RAMP:
+                u[i] = np.interp(wi, *self._branches[i][1])
+            elif wi <= -RAMP:
+                u[i] = np.interp(wi, *self._branches[i][0])
             else:
-                u[i] = (high if w[i] > 0 else -low) * w[i] / RAMP
+                low, high = self._zones[i]
+                u[i] = (high if wi > 0 else -low) * wi / RAMP
         return u
 
     def save(self, path: str | Path) -> None:

@@ -114,12 +114,18 @@ class JoystickLayer:
         q = joint_angles(self.geometry, strokes_to_lengths(self.geometry, strokes))
 
         jw = self._weight[:, None] * jacobian(self.geometry, q)
-        sigma_min = np.linalg.svd(jw, compute_uv=False)[-1]
-        lambda_sq = 0.0
+        # σ_min = |det| / (σ_max σ_mid) ≥ 2|det| / ‖Jw‖_F² (as 2 σ_max σ_mid ≤ ‖Jw‖_F²): a
+        # cheap proof that no damping is needed; the SVD only runs when the bound is too low.
+        bound = 2.0 * abs(np.linalg.det(jw)) / float(np.sum(jw * jw))
+        sigma_min = bound if bound >= self.sigma_threshold else float(
+            np.linalg.svd(jw, compute_uv=False)[-1])
         if sigma_min < self.sigma_threshold:
             status |= JoystickStatus.DAMPED
             lambda_sq = (1.0 - (sigma_min / self.sigma_threshold) ** 2) * self.max_damping**2
-        qdot = jw.T @ np.linalg.solve(jw @ jw.T + lambda_sq * np.eye(3), self._weight * command)
+            qdot = jw.T @ np.linalg.solve(jw @ jw.T + lambda_sq * np.eye(3),
+                                          self._weight * command)
+        else:
+            qdot = np.linalg.solve(jw, self._weight * command)
         ldot = length_jacobian(self.geometry, q) * qdot
 
         speed = np.abs(ldot)

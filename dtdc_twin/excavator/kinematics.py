@@ -239,10 +239,10 @@ def jacobian(geom: ExcavatorGeometry, q: ArrayLike) -> np.ndarray:
     q: hinge angles [rad], (..., 3). Singular when the stick lines up with the boom.
     """
     angles = _segment_angles(geom, q)
-
-    def tail_sum(terms: np.ndarray) -> np.ndarray:
-        return np.flip(np.cumsum(np.flip(terms, axis=-1), axis=-1), axis=-1)
-
-    dx = -tail_sum(geom.link_lengths * np.sin(angles))
-    dz = tail_sum(geom.link_lengths * np.cos(angles))
+    # tail sums, sum over i >= j, as one product with a lower-triangular matrix of ones
+    dx = -(geom.link_lengths * np.sin(angles)) @ _TAIL
+    dz = (geom.link_lengths * np.cos(angles)) @ _TAIL
     return np.stack([dx, dz, np.ones_like(dx)], axis=-2)
+
+
+_TAIL = np.tril(np.ones((3, 3)))

@@ -100,7 +100,7 @@ class ExcavatorPlant(MujocoPlant):
         self._hinge_qpos = np.array([model.joint(j).qposadr[0] for j in names.HINGES])
         self._tip = model.site(names.TIP).id
         self._bucket = model.body(names.BUCKET).id
-        self._loops = np.array([model.equality(e).id for e in names.LOOPS])
+        assert model.neq == len(names.LOOPS)  # _loop_violation reads all equality rows
         self._u = np.zeros(3)
         self._velocity = np.zeros(6)
 
@@ -150,7 +150,7 @@ class ExcavatorPlant(MujocoPlant):
         fx, fz = self._tip_force(d.time)
         x, _, z = d.site_xpos[self._tip]
         phi = float(d.qpos[self._hinge_qpos].sum())
-        violation = _loop_violation(self.model, d, self._loops)
+        violation = _loop_violation(d)
         return np.concatenate([
             [fx, fz], d.qvel[self._slides], self.servos.position,
             c.metering_flow * np.sign(c.rod_velocity) * _L_PER_MIN,
@@ -194,8 +194,7 @@ def excavator_analysis(trajectory: Trajectory, reference: LinearReference
     return out, series
 
 
-def _loop_violation(model: mujoco.MjModel, data: mujoco.MjData, loops: np.ndarray) -> float:
-    """Largest distance between the connected anchors of the loop closures [m]."""
-    rows = np.isin(data.efc_id[: data.nefc], loops) & (
-        data.efc_type[: data.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
-    return float(np.max(np.abs(data.efc_pos[: data.nefc][rows]), initial=0.0))
+def _loop_violation(data: mujoco.MjData) -> float:
+    """Largest violation of the loop closures [m]: MuJoCo puts the equality rows (here only
+    the three `connect`s) first among the constraint rows, ``data.ne`` of them."""
+    return float(np.max(np.abs(data.efc_pos[: data.ne]), initial=0.0))

@@ -25,15 +25,27 @@ def manipulator_design_model(arm: PointMassArm, u_min: Vector | None = None,
 
     With these the general DT-TDC is eqs (13)–(15): u = G + D[φ₂ − δ₂(k−1)].
     """
+    cache: dict[bytes, tuple[Vector, Vector, Vector]] = {}
+
+    def at(x: Vector) -> tuple[Vector, Vector, Vector]:
+        """D(q), D(q)⁻¹, G(q) for the latest q: f, B and B⁺ of one sample share them."""
+        key = x[:2].tobytes()
+        if key not in cache:
+            D = arm.mass_matrix(x[:2])
+            (a, b), (_, d) = D
+            cache.clear()
+            cache[key] = (D, np.array([[d, -b], [-b, a]]) / (a * d - b * b), arm.gravity(x[:2]))
+        return cache[key]
+
     def f(x: Vector) -> Vector:
-        q, v = x[:2], x[2:]
-        return np.concatenate([v, -np.linalg.solve(arm.mass_matrix(q), arm.gravity(q))])
+        _, D_inv, G = at(x)
+        return np.concatenate([x[2:], -D_inv @ G])
 
     def B(x: Vector) -> Vector:
-        return np.vstack([np.zeros((2, 2)), np.linalg.inv(arm.mass_matrix(x[:2]))])
+        return np.vstack([np.zeros((2, 2)), at(x)[1]])
 
     def pinv(x: Vector) -> Vector:
-        return np.hstack([np.zeros((2, 2)), arm.mass_matrix(x[:2])])
+        return np.hstack([np.zeros((2, 2)), at(x)[0]])
 
     return ControlAffineModel(f=f, B=B, pinv=pinv, u_min=u_min, u_max=u_max)
 
