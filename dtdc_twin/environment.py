@@ -27,9 +27,8 @@ from dm_env import specs
 
 from dtdc_twin.assemble import Assembly, assemble, reference_inputs
 from dtdc_twin.plants.base import Plant, Vector
-from dtdc_twin.plants.excavator import ExcavatorPlant
 from dtdc_twin.plants.mujoco_plant import MujocoPlant
-from dtdc_twin.plants.two_link import TwoLinkArmPlant
+from dtdc_twin.runner import desired_output, diverged, sample_times
 from dtdc_twin.scenario import Scenario
 from dtdc_twin.sensors import SampledSensor
 
@@ -167,16 +166,14 @@ class TrackingTask(control.Task):
         self.max_abs_error = scenario.metrics.max_abs_error
         self.sensor = SampledSensor(scenario.sensors.noise_std, scenario.sensors.quantization,
                                     scenario.seed)
-        self._t = np.arange(self.n_samples + 1, dtype=float) * scenario.period
+        self._t = sample_times(scenario)
         self._r = reference_inputs(scenario, self.plant, self._t)
         self._k = 0
 
     def initialize_episode(self, physics: control.Physics) -> None:
         """Restart the sensor noise and the desired trajectory from the reset plant."""
         self.sensor.reset()
-        x_d0 = np.zeros(self.reference.n_states)
-        x_d0[: len(self.plant.tracked_names)] = self.plant.tracked()
-        self._desired = self.reference.simulate(self._r, x_d0) @ self.reference.C.T
+        self._desired = desired_output(self.reference, self.plant, self._r)
         self._k = 0
         self._sample()
 
@@ -194,7 +191,7 @@ class TrackingTask(control.Task):
 
     def action_spec(self, physics: control.Physics) -> specs.BoundedArray:
         """u: (p,), named by the plant's inputs, tab-separated (as dm_control names them)."""
-        low, high = input_range(self.plant)
+        low, high = self.plant.u_min, self.plant.u_max
         return specs.BoundedArray(low.shape, np.float64, low, high,
                                   name="\t".join(self.plant.input_names))
 
@@ -212,16 +209,6 @@ class TrackingTask(control.Task):
         return -float(self._error @ self._error)
 
     def get_termination(self, physics: control.Physics) -> float | None:
-        if not np.all(np.abs(self._error) <= self.max_abs_error):  # NaN fails too
+        if diverged(self._error, self.max_abs_error):
             return 0.0
         return 1.0 if self._k >= self.n_samples else None
-
-
-def input_range(plant: Plant) -> tuple[Vector, Vector]:
-    """The bounds (u_min, u_max), each (len(plant.input_names),), of the plant's input."""
-    p = len(plant.input_names)
-    if isinstance(plant, ExcavatorPlant):
-        return -np.ones(p), np.ones(p)
-    if isinstance(plant, TwoLinkArmPlant):
-        return plant.u_min.copy(), plant.u_max.copy()
-    return np.full(p, -np.inf), np.full(p, np.inf)

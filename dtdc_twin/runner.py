@@ -9,6 +9,8 @@ import numpy as np
 
 from dtdc_twin.assemble import Assembly, assemble, reference_inputs
 from dtdc_twin.metrics import final_error
+from dtdc_twin.plants.base import Plant
+from dtdc_twin.reference import LinearReference
 from dtdc_twin.scenario import Scenario
 from dtdc_twin.sensors import SampledSensor
 from dtdc_twin.trajectory import Series, Trajectory
@@ -27,15 +29,13 @@ def run(scenario: Scenario, source: str = "scenario",
     parts = assembly or assemble(scenario, source)
     plant, controller, reference = parts.plant, parts.controller, parts.reference
     T, n = scenario.period, scenario.n_samples
-    t = np.arange(n + 1, dtype=float) * T
+    t = sample_times(scenario)
     plant.reset()
     controller.reset()
     sensor = SampledSensor(scenario.sensors.noise_std, scenario.sensors.quantization,
                            scenario.seed)
     r = reference_inputs(scenario, plant, t)
-    x_d0 = np.zeros(reference.n_states)
-    x_d0[: len(plant.tracked_names)] = plant.tracked()
-    desired = reference.simulate(r, x_d0) @ reference.C.T
+    desired = desired_output(reference, plant, r)
 
     buffers: dict[str, np.ndarray] = {}
     diagnostics: dict[str, np.ndarray] = {}
@@ -62,8 +62,7 @@ def run(scenario: Scenario, source: str = "scenario",
             poses[k] = body_poses()
         for name, value in controller.diagnostics.items():
             record(name, k, value, diagnostics)
-        error = tracked - desired[k]
-        if not (np.all(np.isfinite(tracked)) and np.all(np.abs(error) <= bound)):
+        if diverged(tracked - desired[k], bound):
             last, diverged_at = k, float(t[k])
             break
         if k < n:
@@ -99,6 +98,24 @@ def run(scenario: Scenario, source: str = "scenario",
             scenario.metrics.tolerance:
         trajectory = dataclasses.replace(trajectory, status="converged")
     return trajectory
+
+
+def sample_times(scenario: Scenario) -> np.ndarray:
+    """t_k = k·T for k = 0 … N [s], (N + 1,)."""
+    return np.arange(scenario.n_samples + 1, dtype=float) * scenario.period
+
+
+def desired_output(reference: LinearReference, plant: Plant, r: np.ndarray) -> np.ndarray:
+    """The reference-model output for inputs r (N+1, m), from the plant's (reset) tracked
+    state at rest: x_d(0) = (tracked(0), 0): (N + 1, m)."""
+    x_d0 = np.zeros(reference.n_states)
+    x_d0[: len(plant.tracked_names)] = plant.tracked()
+    return reference.simulate(r, x_d0) @ reference.C.T
+
+
+def diverged(error: np.ndarray, bound: float) -> bool:
+    """A run has diverged once |e| exceeds `bound` or e is not finite (NaN fails too)."""
+    return not bool(np.all(np.abs(error) <= bound))
 
 
 def _state_names(tracked: tuple[str, ...], n: int) -> tuple[str, ...]:

@@ -45,7 +45,8 @@ def test_the_scenario_controller_reproduces_the_runner(path: Path,
                                                        overrides: list[str]) -> None:
     sc = scenario.load(path, overrides)
     expected = run(sc, str(path))
-    steps, controls = rollout(make_environment(sc, str(path)), assemble(sc).controller)
+    parts = assemble(sc, str(path))  # the environment's plant, the scenario's controller
+    steps, controls = rollout(make_environment(sc, str(path), parts), parts.controller)
     np.testing.assert_array_equal(np.array([s.observation["measured"] for s in steps]),
                                   expected["measured"])
     np.testing.assert_array_equal(np.array([s.observation["reference"] for s in steps]),

@@ -24,6 +24,8 @@ class Plant(Protocol):
       tracked_names: the m quantities the reference model prescribes (truth).
       truth_groups: further true signals worth logging, in named groups: group → channel
         names. The group ``disturbance`` holds what the controller's δ̂ estimates.
+      u_min, u_max: the input range, (len(input_names),) each (±inf where unbounded); the
+        plant saturates inputs beyond it.
       time: current simulated time [s].
     """
 
@@ -31,6 +33,8 @@ class Plant(Protocol):
     sensor_names: tuple[str, ...]
     tracked_names: tuple[str, ...]
     truth_groups: Mapping[str, tuple[str, ...]]
+    u_min: Vector
+    u_max: Vector
     time: float
 
     def reset(self) -> None:

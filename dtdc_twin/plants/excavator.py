@@ -103,6 +103,7 @@ class ExcavatorPlant(MujocoPlant):
         assert model.neq == len(names.LOOPS)  # _loop_violation reads all equality rows
         self._u = np.zeros(3)
         self._velocity = np.zeros(6)
+        self.u_min, self.u_max = -np.ones(3), np.ones(3)  # normalised PWM
 
     def analyse(self, trajectory: Trajectory, reference: LinearReference
                 ) -> tuple[dict[str, float], dict[str, Series]]:
