@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 from dtdc_twin import __version__
 from dtdc_twin.errors import DtdcError, OutputError
-from dtdc_twin.output import atomic_path, check_writable
+from dtdc_twin.output import check_writable
 
 EXIT_USAGE = 2
 
@@ -78,13 +77,28 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("scenarios", type=Path, nargs="+")
     p.set_defaults(command=_check)
 
-    p = sub.add_parser("sweep", parents=[overrides], help="run a scenario over a grid of keys")
+    p = sub.add_parser("sweep", parents=[overrides],
+                       help="run a scenario over a grid of keys and Monte-Carlo samples")
     p.add_argument("scenario", type=Path)
-    p.add_argument("--grid", action="append", default=[], required=True,
-                   metavar="KEY=V1,V2,...", help="a key and its values (repeatable)")
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="a key and its values (repeatable)")
+    p.add_argument("--samples", type=int, default=0,
+                   help="Monte-Carlo samples of the uncertainty per grid point")
+    p.add_argument("--seed", type=int, default=0, help="seed of the samples' generator")
+    p.add_argument("--uncertain", action="append", default=[],
+                   metavar="KEY=uniform:LOW:HIGH|KEY=normal:MEAN:STD",
+                   help="an uncertain key, added to the scenario's uncertainty (repeatable)")
+    p.add_argument("--jobs", type=int,
+                   help="local worker processes (default: one per CPU; 1: in this process)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run on this Dask scheduler instead (needs dtdc_twin[dask])")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="write DIR/results.csv as runs finish (a re-run resumes from it) and "
+                   "DIR/<metric>.png")
+    p.add_argument("--record", action="store_true", help="also write DIR/runs/<key>.rrd")
     p.add_argument("--csv", type=Path, help="write the result table as CSV")
-    p.add_argument("--png", type=Path, help="plot --metric against the first grid key")
-    p.add_argument("--metric", default="peak_error_after", help="metric to plot")
+    p.add_argument("--png", type=Path, help="plot --metric against the first numeric key")
+    p.add_argument("--metric", default="peak_error_after", help="metric to plot and summarize")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(command=_sweep)
     return parser
@@ -220,36 +234,108 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    import os
+
     from dtdc_twin import scenario
-    from dtdc_twin.sweep import parse_grid, sweep, variants
+    from dtdc_twin.errors import ScenarioError
+    from dtdc_twin.sweep import RESULTS, parse_grid, parse_uncertain, sweep, write_csv
 
     source = str(args.scenario)
     sc = scenario.load(args.scenario, args.overrides)
     grid = parse_grid(args.grid)
-    variants(sc, grid, source)  # every point valid before anything runs
-    for path, suffix in ((args.csv, ".csv"), (args.png, ".png")):
-        if path is not None:
-            check_writable(path, suffix, f"--{suffix[1:]}")
-    rows = sweep(sc, grid, source, on_row=None if args.json else _progress(grid))
+    if not grid and not args.samples:
+        raise ScenarioError("sweep", "", "nothing to sweep: give --grid KEY=V1,V2,... "
+                            "and/or --samples N")
+    _check_sweep_outputs(args)
+    jobs = os.cpu_count() or 1 if args.jobs is None else args.jobs
+    try:
+        rows = sweep(sc, grid, source, samples=args.samples, seed=args.seed,
+                     uncertain=parse_uncertain(args.uncertain), jobs=jobs,
+                     scheduler=args.scheduler, out=args.out, record=args.record,
+                     progress=_progress)
+    except KeyboardInterrupt:
+        kept = f"; the finished runs are in {args.out / RESULTS}" if args.out else ""
+        print(f"dtdc-twin: interrupted{kept}", file=sys.stderr)
+        return 130
     if args.csv is not None:
-        with atomic_path(args.csv) as tmp, tmp.open("w", newline="") as f:
-            fields = list(dict.fromkeys(key for row in rows for key in row))
-            writer = csv.DictWriter(f, fieldnames=fields)
-            writer.writeheader()
-            writer.writerows(rows)
-    if args.png is not None:
-        from dtdc_twin.plots import plot_sweep
-        keys = list(grid)
-        plot_sweep(rows, keys[0], args.metric, keys[1] if len(keys) > 1 else None, args.png,
-                   title=f"{sc.name}: {args.metric}")
+        write_csv(rows, args.csv)
+    title = f"{sc.name}: {args.metric}"
+    for path in (args.png, args.out / f"{args.metric}.png" if args.out else None):
+        if path is not None:
+            _sweep_plot(rows, grid, args.metric, path, title)
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
+        print(_sweep_table(rows, grid, args.metric, f"{sc.name}: sweep of "
+                           f"{', '.join(grid) or 'its uncertainty'}"))
+    return 0
+
+
+def _check_sweep_outputs(args: argparse.Namespace) -> None:
+    """Every output of `dtdc-twin sweep` writable, before anything runs."""
+    from dtdc_twin.sweep import RESULTS
+
+    if args.record and args.out is None:
+        raise OutputError("--record: needs --out DIR")
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise OutputError(f"--out {args.out}: not a directory")
+    outputs = [(args.csv, ".csv", "--csv"), (args.png, ".png", "--png")]
+    if args.out is not None:
+        outputs += [(args.out / RESULTS, ".csv", "--out"),
+                    (args.out / f"{args.metric}.png", ".png", "--out")]
+    for path, suffix, what in outputs:
+        if path is not None:
+            check_writable(path, suffix, what)
+
+
+def _sweep_plot(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metric: str,
+                path: Path, title: str) -> None:
+    """A heat map of `metric` over two numeric grid keys, else lines of it against the first
+    numeric key, one per value of the next key; the mean over the runs at each point."""
+    from dtdc_twin.plots import plot_heatmap, plot_sweep
+    from dtdc_twin.sweep import aggregate
+
+    numeric = [k for k, values in grid.items()
+               if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)]
+    if not numeric:
+        print(f"dtdc-twin: no plot {path}: no numeric grid key", file=sys.stderr)
+        return
+    _check_metric(rows, metric)
+    heat_map = len(grid) == len(numeric) == 2
+    group = None if heat_map else next((k for k in grid if k != numeric[0]), None)
+    keys = numeric if heat_map else [numeric[0], *([group] if group else [])]
+    points = aggregate(rows, keys, metric)
+    if len(points) < len(rows):
+        title += " (mean over the runs at each point)"
+    if heat_map:
+        plot_heatmap(points, keys[0], keys[1], metric, path, title)
+    else:
+        plot_sweep(points, keys[0], metric, group, path, title)
+
+
+def _sweep_table(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metric: str,
+                 title: str) -> str:
+    """One line per run, or per grid point (mean and max of `metric`) with samples."""
+    from dtdc_twin.sweep import aggregate
+
+    if "sample" not in rows[0]:
         columns = [*grid, "status", "peak_error", "peak_error_after", "rms_error",
                    "final_error", "control_peak", *_extra_columns(rows)]
-        print(_table([{c: r.get(c, "") for c in columns} for r in rows],
-                     title=f"{sc.name}: sweep of {', '.join(grid)}"))
-    return 0
+        return _table([{c: r.get(c, "") for c in columns} for r in rows], title=title)
+    _check_metric(rows, metric)
+    return _table(aggregate(rows, list(grid), metric),
+                  title=f"{title}: {metric} over the samples of each point")
+
+
+def _check_metric(rows: Sequence[dict[str, Any]], metric: str) -> None:
+    from dtdc_twin.errors import ScenarioError
+    from dtdc_twin.sweep import failed
+
+    ok = [r for r in rows if not failed(r)]
+    if ok and metric not in ok[0]:
+        allowed = [k for k, v in ok[0].items() if isinstance(v, float)]
+        raise ScenarioError("--metric", metric, f"not a metric of these runs (allowed: "
+                            f"{', '.join(allowed)})")
 
 
 def _extra_columns(rows: Sequence[dict[str, Any]]) -> list[str]:
@@ -261,16 +347,18 @@ def _extra_columns(rows: Sequence[dict[str, Any]]) -> list[str]:
                               and k not in common))
 
 
-def _progress(grid: dict[str, list[Any]]) -> Any:
-    total = 1
-    for values in grid.values():
-        total *= len(values)
-    done = [0]
+def _progress(rows: Iterator[dict[str, Any]], total: int) -> Iterator[dict[str, Any]]:
+    """The finished rows, with a progress bar and an ETA on stderr."""
+    from tqdm import tqdm
 
-    def report(row: dict[str, Any]) -> None:
-        done[0] += 1
-        print(f"[{done[0]}/{total}] {row.get('status')}", file=sys.stderr, flush=True)
-    return report
+    if not total:
+        print("dtdc-twin: nothing to run, every run is in the results already", file=sys.stderr)
+    with tqdm(total=total, unit="run", file=sys.stderr, dynamic_ncols=True,
+              disable=not total) as bar:
+        for row in rows:
+            bar.set_postfix_str(str(row.get("status"))[:40], refresh=False)
+            bar.update()
+            yield row
 
 
 def _table(rows: Sequence[dict[str, Any]], title: str, transpose: bool = False) -> str:

@@ -11,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.colors import LogNorm
 
 from dtdc_twin.excavator.characteristic import ValveCharacteristic
 from dtdc_twin.output import atomic_path
@@ -89,6 +90,41 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_heatmap(rows: Sequence[Mapping[str, Any]], x_key: str, y_key: str, metric: str,
+                 path: str | Path, title: str) -> None:
+    """`metric` over two numeric keys, one cell per row, its value written in it (log colour
+    scale when every value is positive); runs that diverged or failed are crosses."""
+    xs = sorted({float(r[x_key]) for r in rows})
+    ys = sorted({float(r[y_key]) for r in rows})
+    cells = np.full((len(ys), len(xs)), np.nan)
+    crosses = []
+    for row in rows:
+        at = (ys.index(float(row[y_key])), xs.index(float(row[x_key])))
+        if str(row["status"]).startswith(("diverged", "error")):
+            crosses.append(at)
+        else:
+            cells[at] = float(row[metric])
+    finite = cells[np.isfinite(cells)]
+    norm = LogNorm() if finite.size and finite.min() > 0 else None
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    image = ax.imshow(np.ma.masked_invalid(cells), origin="lower", aspect="auto", norm=norm,
+                      cmap="viridis")
+    shades = np.asarray(image.norm(cells), dtype=float)
+    for i, j in zip(*np.nonzero(np.isfinite(cells)), strict=True):
+        ax.text(j, i, f"{cells[i, j]:.3g}", ha="center", va="center", fontsize=7,
+                color="k" if shades[i, j] > 0.6 else "w")
+    for i, j in crosses:
+        ax.text(j, i, "×", ha="center", va="center", fontsize=14, color="tab:red")
+    ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
+    ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+    ax.set_xlabel(x_key)
+    ax.set_ylabel(y_key)
+    ax.set_title(title, fontsize=10)
+    fig.colorbar(image, ax=ax, label=metric)
     fig.tight_layout()
     _save(fig, path)
 

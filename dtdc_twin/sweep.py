@@ -1,17 +1,64 @@
-"""Runs of one scenario over a grid of overridden keys, one result row per run."""
+"""Sweeps: one scenario over a grid of keys and Monte-Carlo samples of its uncertainty, one
+result row per run, in parallel, kept in a results table that a re-run resumes from."""
 
 from __future__ import annotations
 
+import csv
+import functools
+import hashlib
+import io
 import itertools
-from collections.abc import Callable, Iterator, Mapping, Sequence
+import json
+import math
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
+from pydantic import ValidationError
 
-from dtdc_twin.errors import DtdcError, ScenarioError
-from dtdc_twin.metrics import summarize
+from dtdc_twin.assemble import Assembly, assemble
+from dtdc_twin.distributed import map_unordered
+from dtdc_twin.errors import DtdcError, OutputError, ScenarioError
+from dtdc_twin.metrics import Summary, summarize
+from dtdc_twin.output import atomic_path
 from dtdc_twin.runner import run
-from dtdc_twin.scenario import Scenario, with_overrides
+from dtdc_twin.scenario import (
+    NormalUncertainty,
+    Scenario,
+    Uncertainty,
+    UniformUncertainty,
+    with_overrides,
+)
+from dtdc_twin.trajectory import Trajectory
+
+Row = dict[str, Any]
+#: Wraps the iterator of finished rows, given how many runs there are to do (a progress bar).
+Progress = Callable[[Iterator[Row], int], Iterable[Row]]
+RESULTS = "results.csv"
+_SPECS: dict[str, tuple[type[UniformUncertainty] | type[NormalUncertainty], tuple[str, str]]] = {
+    "uniform": (UniformUncertainty, ("low", "high")),
+    "normal": (NormalUncertainty, ("mean", "std"))}
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of a sweep.
+
+    Attributes:
+      key: the row key: a hash of the run's effective scenario and sample index.
+      point: the row's leading columns: the grid values, then ``sample`` and the drawn
+        values (Monte-Carlo sweeps only).
+      scenario: the validated scenario of the run.
+      source: names the scenario file in error messages.
+    """
+
+    key: str
+    point: Row
+    scenario: Scenario
+    source: str
 
 
 def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
@@ -29,37 +76,245 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
     return grid
 
 
-def points(grid: Mapping[str, Sequence[Any]]) -> Iterator[dict[str, Any]]:
+def parse_uncertain(items: Sequence[str]) -> tuple[Uncertainty, ...]:
+    """``key.path=uniform:LOW:HIGH`` or ``key.path=normal:MEAN:STD`` strings → declarations."""
+    return tuple(_uncertainty(item) for item in items)
+
+
+def _uncertainty(item: str) -> Uncertainty:
+    key, _, spec = item.partition("=")
+    kind, *numbers = spec.split(":")
+    try:
+        values = [float(n) for n in numbers]
+    except ValueError:
+        values = []
+    if kind not in _SPECS or not key.strip() or len(values) != 2 \
+            or not all(map(math.isfinite, values)):
+        raise ScenarioError(f"--uncertain {item}", "",
+                            "expected key.path=uniform:LOW:HIGH or key.path=normal:MEAN:STD")
+    cls, names = _SPECS[kind]
+    try:
+        return cls.model_validate({"key": key.strip(), "kind": kind,
+                                   **dict(zip(names, values, strict=True))})
+    except ValidationError as exc:
+        message = exc.errors(include_url=False)[0]["msg"].removeprefix("Value error, ")
+        raise ScenarioError(f"--uncertain {item}", "", message) from None
+
+
+def points(grid: Mapping[str, Sequence[Any]]) -> Iterator[Row]:
     """Every combination of the grid's values, first key slowest."""
     keys = list(grid)
     for values in itertools.product(*(grid[k] for k in keys)):
         yield dict(zip(keys, values, strict=True))
 
 
-def variants(scenario: Scenario, grid: Mapping[str, Sequence[Any]],
-             source: str) -> list[tuple[dict[str, Any], Scenario]]:
-    """Every grid point with its validated scenario; a bad key or value raises
-    `ScenarioError` before anything runs."""
-    return [(point, with_overrides(scenario, [f"{k}={_yaml(v)}" for k, v in point.items()],
-                                   source))
-            for point in points(grid)]
+def plan(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str,
+         samples: int = 0, seed: int = 0, uncertain: Sequence[Uncertainty] = ()) -> list[Task]:
+    """Every run of a sweep, validated: a bad key, value or uncertainty raises
+    `ScenarioError` before anything runs.
+
+    Args:
+      grid: scenario key → its values; the runs are their Cartesian product.
+      samples: Monte-Carlo samples per grid point (0: none). Sample i draws the same values
+        at every grid point (common random numbers), from one generator seeded by `seed`.
+      uncertain: declarations added to the scenario's `uncertainty`, replacing those of the
+        same key.
+    """
+    declared = tuple(({u.key: u for u in scenario.uncertainty}
+                      | {u.key: u for u in uncertain}).values())
+    _check_sampling(grid, declared, samples, bool(uncertain))
+    rng = np.random.default_rng(seed)
+    draws = [{u.key: u.draw(rng) for u in declared} for _ in range(samples)] or [{}]
+    origins = {k: "--grid" for k in grid} | {u.key: "uncertainty" for u in declared}
+    tasks = []
+    for point in points(grid):
+        for index, drawn in enumerate(draws):
+            variant = _variant(scenario, point | drawn, origins, source)
+            columns = point | {"sample": index} | drawn if samples else point
+            tasks.append(Task(_key(variant, index), columns, variant, source))
+    if len({t.key for t in tasks}) < len(tasks):
+        raise ScenarioError("--grid", "", "a value repeats: two runs would be the same")
+    return tasks
 
 
-def sweep(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str,
-          on_row: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Run `scenario` at every grid point; a run that fails or diverges is a row with its
-    status, never an exception. Rows: the grid values, then the `Summary` fields."""
-    rows = []
-    for point, variant in variants(scenario, grid, source):
-        row: dict[str, Any] = dict(point)
+def _check_sampling(grid: Mapping[str, Sequence[Any]], declared: Sequence[Uncertainty],
+                    samples: int, uncertain: bool) -> None:
+    if samples < 0:
+        raise ScenarioError("--samples", "", f"must be >= 0, got {samples}")
+    if samples and not declared:
+        raise ScenarioError("--samples", "", "nothing to draw: declare the scenario's "
+                            "`uncertainty` or give --uncertain")
+    if uncertain and not samples:
+        raise ScenarioError("--uncertain", "", "needs --samples N")
+    both = [u.key for u in declared if u.key in grid]
+    if samples and both:
+        raise ScenarioError("--grid", both[0], "is also drawn as an uncertainty")
+
+
+def _variant(scenario: Scenario, values: Row, origins: Mapping[str, str],
+             source: str) -> Scenario:
+    """The scenario with `values` set; an error names the grid or the uncertainty."""
+    try:
+        return with_overrides(scenario, [f"{k}={_yaml(v)}" for k, v in values.items()],
+                              source)
+    except ScenarioError as exc:
+        item = exc.source.removeprefix("--set ")
+        origin = origins.get(item.partition("=")[0])
+        raise ScenarioError(f"{origin} {item}" if origin else exc.source, exc.key,
+                            exc.message) from None
+
+
+def _key(scenario: Scenario, sample: int) -> str:
+    text = json.dumps([scenario.model_dump(mode="json"), sample], sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def sweep(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str, *,
+          samples: int = 0, seed: int = 0, uncertain: Sequence[Uncertainty] = (),
+          jobs: int = 1, scheduler: str | None = None, out: Path | None = None,
+          record: bool = False, progress: Progress | None = None) -> list[Row]:
+    """Run `scenario` at every grid point (× `samples`); a run that fails or diverges is a
+    row with its status, never an exception.
+
+    Args:
+      grid, samples, seed, uncertain: the runs, as `plan`.
+      jobs, scheduler: where they run, as `distributed.map_unordered`.
+      out: a folder: ``results.csv`` gets each row as its run finishes, and the runs already
+        in it are not repeated; with `record`, ``runs/<key>.rrd`` per run (on the worker's
+        machine).
+      progress: wraps the finished rows (see `Progress`).
+
+    Returns:
+      the rows in grid order: ``key``, `Task.point`, then the `Summary` fields.
+    """
+    tasks = plan(scenario, grid, source, samples, seed, uncertain)
+    results = Results(out / RESULTS) if out is not None else None
+    done = {t.key: results.rows[t.key] for t in tasks if results and t.key in results.rows}
+    todo = [t for t in tasks if t.key not in done]
+    record_dir = (out / "runs").absolute() if out is not None and record else None
+    finished = map_unordered(functools.partial(evaluate, record_dir=record_dir), todo,
+                             jobs, scheduler)
+    for row in progress(finished, len(todo)) if progress else finished:
+        if results is not None:
+            results.append(row)
+        done[row["key"]] = row
+    return [done[t.key] for t in tasks]
+
+
+def evaluate(task: Task, record_dir: Path | None = None) -> Row:
+    """The task's row: ``key``, `Task.point`, then the `Summary` fields, or a ``status``
+    of ``error: …`` if the run raised. With `record_dir`, also ``<key>.rrd`` there."""
+    row: Row = {"key": task.key, **task.point}
+    try:
+        parts = assemble(task.scenario, task.source)
+        trajectory = run(task.scenario, task.source, parts)
+        summary = summarize(trajectory, task.scenario.metrics)
+        if record_dir is not None:
+            _record(task, parts, trajectory, summary, record_dir / f"{task.key}.rrd")
+    except Exception as exc:  # whatever fails, the sweep goes on and the row tells
+        text = str(exc) if isinstance(exc, DtdcError) else f"{type(exc).__name__}: {exc}"
+        row["status"] = "error: " + " ".join(text.split())
+    else:
+        row.update(summary.as_dict())
+    return row
+
+
+def _record(task: Task, parts: Assembly, trajectory: Trajectory, summary: Summary,
+            path: Path) -> None:
+    from dtdc_twin import recording
+    from dtdc_twin.cli import versions
+    from dtdc_twin.scenario import dump
+
+    content = recording.RecordingContent(
+        f"{task.scenario.name}_{task.key}", dump(task.scenario), versions(), summary.as_dict(),
+        views=getattr(parts.plant, "views", recording.DEFAULT_VIEWS),
+        model=getattr(parts.plant, "model", None))
+    recording.write(trajectory, content, path)
+
+
+def failed(row: Mapping[str, Any]) -> bool:
+    """Whether the row's run diverged or raised."""
+    return str(row.get("status")).startswith(("diverged", "error"))
+
+
+def aggregate(rows: Iterable[Mapping[str, Any]], keys: Sequence[str], metric: str) -> list[Row]:
+    """One row per combination of the `keys`' values, in first-seen order: ``runs``, ``ok``
+    (those that did not fail), the mean `metric` over those and ``<metric>_max`` (NaN if
+    none), and a ``status``: ``ok/runs ok``, or the first failure's if none is ok."""
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault(json.dumps([row.get(k) for k in keys], default=str), []).append(row)
+    out = []
+    for members in groups.values():
+        values = [float(r[metric]) for r in members if not failed(r) and metric in r]
+        out.append({**{k: members[0].get(k) for k in keys}, "runs": len(members),
+                    "ok": len(values),
+                    "status": f"{len(values)}/{len(members)} ok" if values
+                    else members[0].get("status"),
+                    metric: float(np.mean(values)) if values else math.nan,
+                    f"{metric}_max": max(values, default=math.nan)})
+    return out
+
+
+class Results:
+    """A sweep's results table (CSV, one row per run, ``key`` first): the finished rows by
+    key, each appended to the file as it comes (the file is rewritten when a row brings new
+    columns, and once on opening, which drops a row cut short by a kill)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.fields, self.rows = read_rows(path) if path.exists() else ([], {})
+        if self.fields:
+            write_csv(self.rows.values(), path, self.fields)
+
+    def append(self, row: Row) -> None:
+        """Add a finished run's row."""
+        self.rows[row["key"]] = row
+        if not set(row) <= set(self.fields):
+            self.fields = list(dict.fromkeys([*self.fields, *row]))
+            write_csv(self.rows.values(), self.path, self.fields)
+            return
         try:
-            row.update(summarize(run(variant, source), variant.metrics).as_dict())
-        except DtdcError as exc:
-            row["status"] = f"error: {exc}"
-        rows.append(row)
-        if on_row is not None:
-            on_row(row)
-    return rows
+            with self.path.open("a", newline="") as f:
+                csv.DictWriter(f, self.fields).writerow(row)
+        except OSError as exc:
+            raise OutputError(f"{self.path}: cannot write ({exc.strerror or exc})") from None
+
+
+def read_rows(path: Path) -> tuple[list[str], dict[str, Row]]:
+    """The header and the complete rows (by key) of a results table; numbers come back as
+    numbers, empty cells as absent keys."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    reader = csv.DictReader(io.StringIO(text[: text.rfind("\n") + 1]))
+    fields = list(reader.fieldnames or [])
+    if fields and fields[0] != "key":
+        raise DtdcError(f"{path}: not a sweep's results table (its first column is not key)")
+    rows = {r["key"]: {k: v if k == "key" else _number(v) for k, v in r.items() if v}
+            for r in reader if None not in r and None not in r.values()}
+    return fields, rows
+
+
+def write_csv(rows: Iterable[Mapping[str, Any]], path: Path,
+              fields: Sequence[str] | None = None) -> None:
+    """Write `rows` as CSV (columns: `fields`, default every key of any row)."""
+    rows = list(rows)
+    fields = fields or list(dict.fromkeys(k for r in rows for k in r))
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _number(text: str) -> Any:
+    for parse in (int, float):
+        try:
+            return parse(text)
+        except ValueError:
+            continue
+    return text
 
 
 def _yaml(value: Any) -> str:

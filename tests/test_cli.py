@@ -70,7 +70,7 @@ def test_sweep_table_csv_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[
     table = capsys.readouterr().out
     assert table.count("converged") >= 2 and "diverged at t =" in table
     rows = csv_path.read_text().splitlines()
-    assert len(rows) == 5 and rows[0].startswith("period,controller.kind,status")
+    assert len(rows) == 5 and rows[0].startswith("key,period,controller.kind,status")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

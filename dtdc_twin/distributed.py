@@ -1,0 +1,106 @@
+"""Where a sweep's runs execute: in this process, on local worker processes or on a Dask
+cluster. Results come back as they finish, whatever the order of the items."""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, TypeVar
+
+from dtdc_twin.errors import DtdcError
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: Imported once by the fork server, so that each worker starts with them loaded.
+PRELOAD = ["dtdc_twin.sweep"]
+
+
+def map_unordered(fn: Callable[[T], R], items: Sequence[T], jobs: int = 1,
+                  scheduler: str | None = None) -> Iterator[R]:
+    """`fn` over `items`, yielding the results in the order they finish.
+
+    Args:
+      fn: a picklable function (module-level, or a `functools.partial` of one).
+      jobs: local worker processes; 1 runs serially in this process. Not used with
+        `scheduler`.
+      scheduler: the address of a Dask scheduler (``tcp://HOST:PORT``) to run on instead;
+        its workers must have `dtdc_twin` installed.
+
+    Connection and argument errors raise `DtdcError` here, before any item runs; a worker
+    that dies raises it from the iteration (the results yielded so far stay valid).
+    """
+    if scheduler is not None:
+        return _on_dask(fn, items, scheduler)
+    if jobs < 1:
+        raise DtdcError(f"--jobs {jobs}: must be at least 1")
+    if jobs == 1:
+        return map(fn, items)
+    return _on_processes(fn, items, jobs)
+
+
+def _on_processes(fn: Callable[[T], R], items: Sequence[T], jobs: int) -> Iterator[R]:
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(PRELOAD)
+    pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_ignore_interrupts)
+    try:
+        futures = [pool.submit(fn, item) for item in items]
+        for future in as_completed(futures):
+            yield future.result()
+    except BrokenProcessPool:
+        raise DtdcError("a worker process died; re-run to resume from the finished rows") \
+            from None
+    except BaseException:  # Ctrl-C, or the caller stopped iterating
+        _terminate(pool)
+        raise
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _ignore_interrupts() -> None:
+    """Ctrl-C is the parent's to handle (see `_terminate`)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """End the pool's workers now rather than wait for their runs (what Python 3.14's
+    `ProcessPoolExecutor.terminate_workers` does)."""
+    for worker in list(pool._processes.values()):
+        worker.terminate()
+
+
+def _on_dask(fn: Callable[[T], R], items: Sequence[T], address: str) -> Iterator[R]:
+    try:
+        from distributed import Client
+    except ImportError:
+        raise DtdcError("--scheduler needs Dask: pip install 'dtdc_twin[dask]'") from None
+    try:
+        client = Client(address, timeout=10)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise DtdcError(f"--scheduler {address}: cannot connect ({exc})") from None
+    return _dask_results(client, fn, items, address)
+
+
+def _dask_results(client: Any, fn: Callable[[T], R], items: Sequence[T],
+                  address: str) -> Iterator[R]:
+    from distributed import as_completed as completed
+
+    with client:
+        futures = client.map(fn, items, pure=False)
+        try:
+            for future in completed(futures):
+                yield _dask_result(future, address)
+        finally:
+            client.cancel(futures)
+
+
+def _dask_result(future: Any, address: str) -> Any:
+    """The future's result; `fn` turns its own failures into results, so whatever raises
+    here is the cluster's (a killed worker, a lost scheduler)."""
+    try:
+        return future.result()
+    except Exception as exc:
+        raise DtdcError(f"--scheduler {address}: {type(exc).__name__}: {exc}") from None
