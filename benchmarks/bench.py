@@ -11,7 +11,8 @@ For each shipped MuJoCo scenario (and the first-order ones for the end-to-end fi
 - record_us, rrd_kib: the recording's cost per sample and the file size.
 
 Then the controllers alone (DT-TDC manipulator form, per-cylinder loop, joystick layer) in
-µs per sample. Run: `.venv/bin/python benchmarks/bench.py [--repeat 3]`.
+µs per sample, and the speed-up of a sweep on 2 local workers against 1.
+Run: `.venv/bin/python benchmarks/bench.py [--repeat 3]`.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
@@ -34,6 +36,7 @@ from dtdc_twin.cli import versions
 from dtdc_twin.controllers.cylinder import JoystickCascade
 from dtdc_twin.paths import SCENARIOS_DIR
 from dtdc_twin.runner import run
+from dtdc_twin.sweep import sweep
 
 SCENARIOS = [
     "first_order/fig2_dt_tdc_T004.yaml",
@@ -44,7 +47,7 @@ SCENARIOS = [
 ]
 
 
-def best(f, repeat: int) -> float:  # type: ignore[no-untyped-def]
+def best(f: Callable[[], object], repeat: int) -> float:
     """Smallest wall time [s] of `repeat` calls of f()."""
     times = []
     for _ in range(repeat):
@@ -55,6 +58,7 @@ def best(f, repeat: int) -> float:  # type: ignore[no-untyped-def]
 
 
 def cli_rtf(path: Path, duration: float, repeat: int) -> float:
+    """Simulated time over the wall time of `dtdc-twin run` as a new process."""
     cli = Path(sys.executable).parent / "dtdc-twin"
     with tempfile.TemporaryDirectory() as tmp:
         wall = best(lambda: subprocess.run(
@@ -64,6 +68,7 @@ def cli_rtf(path: Path, duration: float, repeat: int) -> float:
 
 
 def bare_mj_step(model: mujoco.MjModel, steps: int, repeat: int) -> float:
+    """Wall time [s] of `steps` physics steps with a constant (zero) control."""
     data = mujoco.MjData(model)
     if model.nkey:
         mujoco.mj_resetDataKeyframe(model, data, 0)
@@ -71,13 +76,65 @@ def bare_mj_step(model: mujoco.MjModel, steps: int, repeat: int) -> float:
     return best(lambda: mujoco.mj_step(model, data, steps), repeat)
 
 
-def controller_us(sc: scenario.Scenario, measured: np.ndarray, inputs: np.ndarray,
-                  controller: object, repeat: int) -> float:
+def controller_us(measured: np.ndarray, inputs: np.ndarray, controller: object,
+                  repeat: int) -> float:
+    """µs per sample of `controller.step` replayed over (measured, inputs)."""
     def replay() -> None:
         controller.reset()  # type: ignore[attr-defined]
         for y, r in zip(measured, inputs, strict=True):
             controller.step(y, r)  # type: ignore[attr-defined]
     return best(replay, repeat) / len(measured) * 1e6
+
+
+class _JoystickOnly:
+    """The joystick layer of a cascade, stepped like a controller (for timing it alone)."""
+
+    def __init__(self, cascade: JoystickCascade) -> None:
+        self.cascade = cascade
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def step(self, y: np.ndarray, r: np.ndarray) -> None:
+        self.cascade.joystick.step(y, r)
+
+
+def measure(name: str, repeat: int) -> tuple[str, dict[str, float]]:
+    """One table row for a scenario, and the controller parts' costs [µs/sample]."""
+    path = SCENARIOS_DIR / name
+    sc = scenario.load(path)
+    parts = assemble(sc, str(path))
+    tr = run(sc, str(path), parts)
+    n = len(tr.t)
+    loop = min([tr.wall_time] + [run(sc, str(path), assemble(sc, str(path))).wall_time
+                                  for _ in range(repeat - 1)])
+    model = getattr(parts.plant, "model", None)
+    if model is not None:
+        bare = bare_mj_step(model, round(sc.duration / model.opt.timestep), repeat)
+        overhead, bare_us = f"{loop / bare:9.2f}", f"{bare / n * 1e6:8.1f}"
+    else:
+        overhead, bare_us = f"{'-':>9}", f"{'-':>8}"
+    ctrl = controller_us(tr["measured"], tr["input"], parts.controller, repeat)
+    content = recording.RecordingContent(
+        sc.name, scenario.dump(sc), versions(),
+        views=getattr(parts.plant, "views", recording.DEFAULT_VIEWS), model=model)
+    with tempfile.TemporaryDirectory() as tmp:
+        rrd = Path(tmp) / "run.rrd"
+        rec = best(lambda: recording.write(tr, content, rrd), repeat)
+        size = rrd.stat().st_size / 1024
+    rtf = cli_rtf(path, sc.duration, repeat)
+    row = (f"{name:<40} {rtf:8.1f} {overhead} {loop / n * 1e6:8.1f} {bare_us} "
+           f"{ctrl:8.1f} {rec / n * 1e6:9.1f} {size:8.0f}")
+    parts_us: dict[str, float] = {}
+    if isinstance(parts.controller, JoystickCascade):
+        velocity = np.diff(tr["measured"], axis=0, prepend=tr["measured"][:1]) / sc.period
+        parts_us["per-cylinder DT-TDC loop"] = controller_us(
+            velocity, tr["controller/setpoint"], parts.controller.loop, repeat)
+        parts_us["joystick layer"] = controller_us(tr["measured"], tr["input"],
+                                                   _JoystickOnly(parts.controller), repeat)
+    elif "two_link" in name and "dt_tdc" in name:
+        parts_us["DT-TDC manipulator form"] = ctrl
+    return row, parts_us
 
 
 def main() -> None:
@@ -93,51 +150,20 @@ def main() -> None:
     print("-" * len(header))
     extra: dict[str, float] = {}
     for name in SCENARIOS:
-        path = SCENARIOS_DIR / name
-        sc = scenario.load(path)
-        parts = assemble(sc, str(path))
-        tr = run(sc, str(path), parts)
-        n = len(tr.t)
-        loop = min([tr.wall_time] + [run(sc, str(path), assemble(sc, str(path))).wall_time
-                                      for _ in range(args.repeat - 1)])
-        model = getattr(parts.plant, "model", None)
-        if model is not None:
-            steps = round(sc.duration / model.opt.timestep)
-            bare = bare_mj_step(model, steps, args.repeat)
-            overhead, bare_us = f"{loop / bare:9.2f}", f"{bare / n * 1e6:8.1f}"
-        else:
-            overhead, bare_us = f"{'-':>9}", f"{'-':>8}"
-        ctrl = controller_us(sc, tr["measured"], tr["input"], parts.controller, args.repeat)
-        with tempfile.TemporaryDirectory() as tmp:
-            content = recording.RecordingContent(sc.name, scenario.dump(sc), versions(),
-                                                 views=getattr(parts.plant, "views",
-                                                               recording.DEFAULT_VIEWS),
-                                                 model=model)
-            rrd = Path(tmp) / "run.rrd"
-            rec = best(lambda: recording.write(tr, content, rrd), args.repeat)
-            size = rrd.stat().st_size / 1024
-        rtf = cli_rtf(path, sc.duration, args.repeat)
-        print(f"{name:<40} {rtf:8.1f} {overhead} {loop / n * 1e6:8.1f} {bare_us} "
-              f"{ctrl:8.1f} {rec / n * 1e6:9.1f} {size:8.0f}")
-        if isinstance(parts.controller, JoystickCascade):
-            cascade = parts.controller
-            velocity = np.diff(tr["measured"], axis=0, prepend=tr["measured"][:1]) / sc.period
-            setpoints = tr["controller/setpoint"]
-            extra["per-cylinder DT-TDC loop"] = controller_us(
-                sc, velocity, setpoints, cascade.loop, args.repeat)
-
-            class Layer:
-                def reset(self) -> None: ...
-
-                def step(self, y: np.ndarray, r: np.ndarray) -> None:
-                    cascade.joystick.step(y, r)
-            extra["joystick layer"] = controller_us(sc, tr["measured"], tr["input"], Layer(),
-                                                    args.repeat)
-        elif "two_link" in name and "dt_tdc" in name:
-            extra["DT-TDC manipulator form"] = ctrl
+        row, parts_us = measure(name, args.repeat)
+        print(row, flush=True)
+        extra |= parts_us
     print()
     for label, us in extra.items():
         print(f"{label:<40} {us:8.1f} us/sample")
+    print()
+    grid: dict[str, list[float]] = {"plant.payload_mass": [0, 100, 200, 300, 400, 600, 800, 1000],
+                                    "period": [0.02, 0.05]}
+    base = scenario.load(SCENARIOS_DIR / "two_link/fig5_dt_tdc_300kg.yaml", ["duration=60"])
+    serial = best(lambda: sweep(base, grid, "bench", jobs=1), 2)
+    parallel = best(lambda: sweep(base, grid, "bench", jobs=2), 2)  # the 1st starts the server
+    print(f"sweep of 16 two-link runs (60 s each): {serial:.2f} s on 1 worker, {parallel:.2f} s "
+          f"on 2: speed-up {serial / parallel:.2f}")
 
 
 if __name__ == "__main__":

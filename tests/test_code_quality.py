@@ -12,8 +12,8 @@ BIN = Path(sys.executable).parent
 
 
 def test_ruff_is_clean() -> None:
-    result = subprocess.run([BIN / "ruff", "check", "dtdc_twin", "tests"], cwd=REPO_ROOT,
-                            capture_output=True, text=True, check=False)
+    result = subprocess.run([BIN / "ruff", "check", "dtdc_twin", "tests", "benchmarks"],
+                            cwd=REPO_ROOT, capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stdout
 
 
