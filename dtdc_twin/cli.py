@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Iterator, Sequence
 from importlib import metadata
@@ -127,6 +128,10 @@ def _run(args: argparse.Namespace) -> int:
         args.out or Path("runs") / f"{sc.name}.rrd", ".rrd", "--out")
     if args.png is not None:
         check_writable(args.png, ".png", "--png")
+    if args.spawn and sys.platform.startswith("linux") and not (
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise DtdcError("--spawn: no display to open the Rerun viewer on (DISPLAY is not "
+                        "set); write a file with --out and open it with `rerun FILE`")
     parts = assemble(sc, source)
     trajectory = run(sc, source, parts)
     summary = summarize(trajectory, sc.metrics)

@@ -77,3 +77,12 @@ def test_sweep_table_csv_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[
 def test_sweep_with_a_bad_grid_key_runs_nothing(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["sweep", str(BASE), "--grid", "perod=0.1,0.2"]) == 2
     assert "perod: unknown key" in capsys.readouterr().err
+
+
+def test_spawn_without_a_display_is_a_clear_error(monkeypatch: pytest.MonkeyPatch,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    assert main(["run", str(BASE), "--spawn", "--no-record"]) == 2
+    assert "--spawn: no display" in capsys.readouterr().err
