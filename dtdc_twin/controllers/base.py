@@ -67,3 +67,16 @@ class ControlAffineModel:
         if self.u_min is not None or self.u_max is not None:
             u = np.clip(u, self.u_min, self.u_max)
         return u
+
+
+def saturate_with_antiwindup(base: Vector, e: Vector, ki: Vector, integral: Vector,
+                             period: float, u_min: Vector | float, u_max: Vector | float
+                             ) -> tuple[Vector, Vector]:
+    """u = clip(base + k_i·I⁺, u_min, u_max) with I⁺ = I + T·e, and the integral to keep:
+    I⁺, or I where the output saturates in the direction the error pushes (conditional
+    integration, against wind-up). Returns (u, integral)."""
+    candidate = integral + period * e
+    raw = base + ki * candidate
+    u = np.clip(raw, u_min, u_max)
+    winding = (u != raw) & (np.sign(e) == np.sign(raw - u))
+    return u, np.where(winding, integral, candidate)

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dtdc_twin.controllers.base import Vector
+from dtdc_twin.controllers.base import Vector, saturate_with_antiwindup
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.two_link.point_mass import PointMassArm
 
@@ -79,11 +79,9 @@ class JointPID(_ReferenceFollower):
         de = np.zeros(self.m) if self._e_prev is None else (e - self._e_prev) / self.period
         self._e_prev = e
         g = self.gravity.gravity(y) if self.gravity is not None else np.zeros(self.m)
-        integral = self._integral + self.period * e
-        u_raw = g + self.kp * e + self.ki * integral + self.kd * de
-        u = np.clip(u_raw, self.u_min, self.u_max)
-        winding = (u != u_raw) & (np.sign(e) == np.sign(u_raw - u))
-        self._integral = np.where(winding, self._integral, integral)
+        u, self._integral = saturate_with_antiwindup(
+            g + self.kp * e + self.kd * de, e, self.ki, self._integral, self.period,
+            self.u_min, self.u_max)
         return u
 
     @property

@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from dtdc_twin.controllers.base import ControlAffineModel, Vector
+from dtdc_twin.controllers.base import ControlAffineModel, Vector, saturate_with_antiwindup
 from dtdc_twin.controllers.dt_tdc import DiscreteTDC
 from dtdc_twin.excavator.characteristic import ValveCharacteristic
 from dtdc_twin.excavator.joystick import JoystickLayer
@@ -102,11 +102,8 @@ class ValvePI:
         e = setpoint - v
         feedforward = (self.characteristic.inverse(setpoint) if self.characteristic is not None
                        else np.zeros(3))
-        integral = self._integral + self.period * e
-        raw = feedforward + self.kp * e + self.ki * integral
-        u = np.clip(raw, -1.0, 1.0)
-        winding = (u != raw) & (np.sign(e) == np.sign(raw - u))
-        self._integral = np.where(winding, self._integral, integral)
+        u, self._integral = saturate_with_antiwindup(
+            feedforward + self.kp * e, e, self.ki, self._integral, self.period, -1.0, 1.0)
         return u
 
     @property
