@@ -103,8 +103,10 @@ class TwoLinkArmPlant(MujocoPlant):
         d = self.data
         q = d.qpos[self._qpos]
         u = d.actuator_force
-        delta = d.qacc[self._dof] - np.linalg.solve(self.design.mass_matrix(q),
-                                                    u - self.design.gravity(q))
+        (a, b), (_, c) = self.design.mass_matrix(q)
+        rhs = u - self.design.gravity(q)  # D⁻¹ rhs by the 2×2 inverse
+        delta = d.qacc[self._dof] - np.array([c * rhs[0] - b * rhs[1],
+                                              a * rhs[1] - b * rhs[0]]) / (a * c - b * b)
         x, _, z = d.site_xpos[self._payload_site]
         return np.concatenate([delta, d.qvel[self._dof], u,
                                [x, z, self.model.body_mass[self._payload_body]]])

@@ -18,6 +18,7 @@ maps to (Ixx, Izz, Iyy, -Ixz, Ixy, -Iyz) here).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -120,11 +121,15 @@ class PointMassArm:
         )
         return cls(m1=BOOM_MASS, m2=m2, c1=BOOM_COM, c2=c2, l1=BOOM_LENGTH)
 
+    @functools.cached_property
+    def _polar(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """(r, φ) of c1 and of c2: computed once, used at every sample."""
+        return _polar(self.c1), _polar(self.c2)
+
     def mass_matrix(self, q: npt.ArrayLike) -> np.ndarray:
         """D(q) [kg·m²], (2, 2), symmetric positive definite; q: joint angles [rad], (2,)."""
         _, q2 = _joint_angles(q)
-        r1, _ = _polar(self.c1)
-        r2, phi2 = _polar(self.c2)
+        (r1, _), (r2, phi2) = self._polar
         coupling = self.l1 * r2 * math.cos(q2 + phi2)
         d11 = self.m1 * r1**2 + self.m2 * (self.l1**2 + r2**2 + 2.0 * coupling)
         d12 = self.m2 * (r2**2 + coupling)
@@ -133,8 +138,7 @@ class PointMassArm:
     def gravity(self, q: npt.ArrayLike) -> np.ndarray:
         """G(q) [N·m], (2,): joint torques that hold the arm still; q: [rad], (2,)."""
         q1, q2 = _joint_angles(q)
-        r1, phi1 = _polar(self.c1)
-        r2, phi2 = _polar(self.c2)
+        (r1, phi1), (r2, phi2) = self._polar
         g2 = self.g * self.m2 * r2 * math.cos(q1 + q2 + phi2)
         g1 = self.g * (self.m1 * r1 * math.cos(q1 + phi1) + self.m2 * self.l1 * math.cos(q1))
         return np.array([g1 + g2, g2])
