@@ -35,6 +35,8 @@ from dtdc_twin.assemble import assemble
 from dtdc_twin.cli import versions
 from dtdc_twin.controllers.cylinder import JoystickCascade
 from dtdc_twin.paths import SCENARIOS_DIR
+from dtdc_twin.plants.excavator import ExcavatorPlant
+from dtdc_twin.plants.mujoco_plant import MujocoPlant
 from dtdc_twin.runner import run
 from dtdc_twin.sweep import sweep
 
@@ -67,13 +69,15 @@ def cli_rtf(path: Path, duration: float, repeat: int) -> float:
     return duration / wall
 
 
-def bare_mj_step(model: mujoco.MjModel, steps: int, repeat: int) -> float:
-    """Wall time [s] of `steps` physics steps with a constant (zero) control."""
-    data = mujoco.MjData(model)
-    if model.nkey:
-        mujoco.mj_resetDataKeyframe(model, data, 0)
-    data.ctrl[:] = 0.0
-    return best(lambda: mujoco.mj_step(model, data, steps), repeat)
+def bare_mj_step(plant: MujocoPlant, steps: int, ctrl: np.ndarray, repeat: int) -> float:
+    """Wall time [s] of `steps` physics steps of the plant's model from its initial state
+    with a constant control `ctrl` (the arm holding its pose rather than falling onto its
+    joint limits, whose contacts would change the work per step)."""
+    def bare() -> None:
+        plant.reset()
+        plant.data.ctrl[:] = ctrl
+        mujoco.mj_step(plant.model, plant.data, steps)
+    return best(bare, repeat)
 
 
 def controller_us(measured: np.ndarray, inputs: np.ndarray, controller: object,
@@ -108,9 +112,14 @@ def measure(name: str, repeat: int) -> tuple[str, dict[str, float]]:
     n = len(tr.t)
     loop = min([tr.wall_time] + [run(sc, str(path), assemble(sc, str(path))).wall_time
                                   for _ in range(repeat - 1)])
-    model = getattr(parts.plant, "model", None)
-    if model is not None:
-        bare = bare_mj_step(model, round(sc.duration / model.opt.timestep), repeat)
+    model = parts.plant.model if isinstance(parts.plant, MujocoPlant) else None
+    if isinstance(parts.plant, MujocoPlant) and model is not None:
+        # held ctrl: the excavator's valves closed (rod velocity 0), the arm's torque at the
+        # middle of the run
+        ctrl = (np.zeros(model.nu) if isinstance(parts.plant, ExcavatorPlant)
+                else tr["control"][n // 2])
+        bare = bare_mj_step(parts.plant, round(sc.duration / model.opt.timestep), ctrl,
+                            repeat)
         overhead, bare_us = f"{loop / bare:9.2f}", f"{bare / n * 1e6:8.1f}"
     else:
         overhead, bare_us = f"{'-':>9}", f"{'-':>8}"
