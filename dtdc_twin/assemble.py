@@ -72,7 +72,18 @@ class _Design:
 
 
 def assemble(scenario: Scenario, source: str = "scenario") -> Assembly:
-    """Build the plant, reference and controller of `scenario`; `source` names it in errors."""
+    """Build the plant, reference and controller of `scenario`; `source` names it in errors
+    (or the ``--set`` override behind the key at fault)."""
+    try:
+        return _assemble(scenario, source)
+    except ScenarioError as exc:
+        origin = scenario.origin(exc.key, source)
+        if origin == exc.source:
+            raise
+        raise ScenarioError(origin, exc.key, exc.message) from None
+
+
+def _assemble(scenario: Scenario, source: str) -> Assembly:
     kind = scenario.plant.kind
     if scenario.controller.kind not in CONTROLLERS[kind]:
         raise ScenarioError(source, "controller.kind", f"{scenario.controller.kind!r} is not "
@@ -148,9 +159,11 @@ def build_excavator(config: ExcavatorPlantConfig, period: float, tau: float | No
             "hydraulics: ")) from None
     force = config.tip_force
     try:
-        return ExcavatorPlant(config.payload_mass, config.q0, period, hydraulics,
-                              config.hydraulic_substeps, config.load_time_constant,
-                              None if force is None else (force.x, force.z), tau)
+        plant = ExcavatorPlant(config.payload_mass, config.q0, period, hydraulics,
+                               config.hydraulic_substeps, config.load_time_constant,
+                               None if force is None else (force.x, force.z), tau)
+        plant.reset()  # closes the cylinder loops at q0: a pose out of stroke fails here
+        return plant
     except ModelError as exc:
         raise ScenarioError(source, "plant.q0", str(exc)) from None
     except ValueError as exc:
@@ -175,6 +188,11 @@ def _excavator_controller(scenario: Scenario, reference: LinearReference,
                      source),
         sigma_threshold=joystick_config.sigma_threshold,
         max_damping=joystick_config.max_damping, end_margin=joystick_config.end_margin)
+    tau = np.atleast_1d(np.asarray(getattr(scenario.reference, "time_constant", 0.0)))
+    if np.ptp(tau) > 0:
+        raise ScenarioError(source, "reference.time_constant", "the excavator's bucket and "
+                            "cylinder velocity dynamics share one time constant (allowed: a "
+                            f"scalar), got {tau.tolist()}")
     loop: VelocityLoop
     if isinstance(config, DiscreteTDCConfig):
         if np.any(np.asarray(config.gain) != 0):

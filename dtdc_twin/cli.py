@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -28,6 +29,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("dtdc-twin: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `dtdc-twin run … | head`: the reader left
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -197,6 +201,9 @@ def _identify(args: argparse.Namespace) -> int:
                             f"(allowed: excavator), got {config.kind}")
     if args.points < 3 or args.points % 2 == 0:
         raise ScenarioError("--points", "", f"must be odd and >= 3, got {args.points}")
+    for name in ("settle", "window"):
+        if not getattr(args, name) > 0:
+            raise ScenarioError(f"--{name}", "", f"must be > 0 s, got {getattr(args, name)}")
     check_writable(args.out, ".csv", "--out")
     if args.png is not None:
         check_writable(args.png, ".png", "--png")
@@ -242,6 +249,7 @@ def _sweep(args: argparse.Namespace) -> int:
     import os
 
     from dtdc_twin import scenario
+    from dtdc_twin.assemble import assemble
     from dtdc_twin.errors import ScenarioError
     from dtdc_twin.sweep import RESULTS, parse_grid, parse_uncertain, sweep, write_csv
 
@@ -252,6 +260,7 @@ def _sweep(args: argparse.Namespace) -> int:
         raise ScenarioError("sweep", "", "nothing to sweep: give --grid KEY=V1,V2,... "
                             "and/or --samples N")
     _check_sweep_outputs(args)
+    _check_metric_name(args.metric, assemble(sc, source).plant)
     jobs = os.cpu_count() or 1 if args.jobs is None else args.jobs
     try:
         rows = sweep(sc, grid, source, samples=args.samples, seed=args.seed,
@@ -274,6 +283,18 @@ def _sweep(args: argparse.Namespace) -> int:
         print(_sweep_table(rows, grid, args.metric, f"{sc.name}: sweep of "
                            f"{', '.join(grid) or 'its uncertainty'}"))
     return 0
+
+
+def _check_metric_name(metric: str, plant: Any) -> None:
+    """`metric` is a summary metric of every run or one the plant adds: checked up front."""
+    from dtdc_twin.errors import ScenarioError
+    from dtdc_twin.metrics import Summary
+
+    allowed = [f.name for f in dataclasses.fields(Summary) if f.type in ("float", float)]
+    allowed += list(getattr(plant, "metric_names", ()))
+    if metric not in allowed:
+        raise ScenarioError("--metric", metric, f"not a metric of these runs (allowed: "
+                            f"{', '.join(allowed)})")
 
 
 def _check_sweep_outputs(args: argparse.Namespace) -> None:
@@ -305,7 +326,6 @@ def _sweep_plot(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metr
     if not numeric:
         print(f"dtdc-twin: no plot {path}: no numeric grid key", file=sys.stderr)
         return
-    _check_metric(rows, metric)
     heat_map = len(grid) == len(numeric) == 2
     group = None if heat_map else next((k for k in grid if k != numeric[0]), None)
     keys = numeric if heat_map else [numeric[0], *([group] if group else [])]
@@ -327,20 +347,8 @@ def _sweep_table(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], met
         columns = [*grid, "status", "peak_error", "peak_error_after", "rms_error",
                    "final_error", "control_peak", *_extra_columns(rows)]
         return _table([{c: r.get(c, "") for c in columns} for r in rows], title=title)
-    _check_metric(rows, metric)
     return _table(aggregate(rows, list(grid), metric),
                   title=f"{title}: {metric} over the samples of each point")
-
-
-def _check_metric(rows: Sequence[dict[str, Any]], metric: str) -> None:
-    from dtdc_twin.errors import ScenarioError
-    from dtdc_twin.sweep import failed
-
-    ok = [r for r in rows if not failed(r)]
-    if ok and metric not in ok[0]:
-        allowed = [k for k, v in ok[0].items() if isinstance(v, float)]
-        raise ScenarioError("--metric", metric, f"not a metric of these runs (allowed: "
-                            f"{', '.join(allowed)})")
 
 
 def _extra_columns(rows: Sequence[dict[str, Any]]) -> list[str]:

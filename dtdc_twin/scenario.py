@@ -19,6 +19,7 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    PrivateAttr,
     ValidationError,
     field_validator,
     model_validator,
@@ -33,7 +34,7 @@ FloatOrList = float | tuple[float, ...]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 # --- plants -------------------------------------------------------------------------------
@@ -156,6 +157,11 @@ class JoystickConfig(_Strict):
     [m/s], slow-down distance before a stroke end [m], damping threshold and maximum [m]."""
 
     max_cylinder_speed: FloatOrList = 0.035
+
+    @field_validator("max_cylinder_speed")
+    @classmethod
+    def _positive(cls, v: FloatOrList) -> FloatOrList:
+        return _all_positive(v)
     end_margin: PositiveFloat = 0.005
     sigma_threshold: PositiveFloat = 0.03
     max_damping: PositiveFloat = 0.03
@@ -262,6 +268,9 @@ Uncertainty = Annotated[UniformUncertainty | NormalUncertainty, Field(discrimina
 
 # --- the scenario -------------------------------------------------------------------------
 
+#: Most control samples a run may have (its buffers are held in memory).
+MAX_SAMPLES = 10_000_000
+
 
 class Scenario(_Strict):
     """A complete, validated run description; times in seconds."""
@@ -279,6 +288,7 @@ class Scenario(_Strict):
     joystick: JoystickConfig | None = None
     uncertainty: tuple[Uncertainty, ...] = ()
     seed: int = Field(0, ge=0)
+    _overrides: dict[str, str] = PrivateAttr(default_factory=dict)  # key → "key=value"
 
     @model_validator(mode="after")
     def _combinations(self) -> Scenario:
@@ -296,6 +306,23 @@ class Scenario(_Strict):
             raise _KeyedError("metrics.final_window",
                               f"must not exceed duration ({self.duration} s)")
         return self
+
+    @model_validator(mode="after")
+    def _sizes_and_times(self) -> Scenario:
+        if self.duration / self.period > MAX_SAMPLES:
+            raise _KeyedError("duration", f"gives {self.duration / self.period:.3g} samples "
+                              f"of period {self.period} s (allowed: at most {MAX_SAMPLES:,})")
+        changes = getattr(self.plant, "payload_changes", ())
+        for i, change in enumerate(changes):
+            if change.time > self.duration:
+                raise _KeyedError(f"plant.payload_changes.{i}.time", f"{change.time} s is "
+                                  f"after the end of the run (duration {self.duration} s)")
+        return self
+
+    def origin(self, key: str, source: str) -> str:
+        """Where the value at `key` came from: the ``--set`` override that set it, or
+        `source` (the file), for errors found after validation."""
+        return _origin(self._overrides, key, source)
 
     @property
     def n_samples(self) -> int:
@@ -352,15 +379,21 @@ def parse(text: str, source: str, overrides: Sequence[str] = ()) -> Scenario:
 def validate(raw: Mapping[str, Any], source: str,
              overridden: Mapping[str, str] | None = None) -> Scenario:
     """Validate a raw mapping; errors at an overridden key name the override as the source."""
-    overridden = overridden or {}
+    overridden = dict(overridden or {})
     try:
-        return Scenario.model_validate(raw)
+        scenario = Scenario.model_validate(raw)
     except ValidationError as exc:
         error = exc.errors(include_url=False)[0]
         key, message = _describe(error, raw)
-        origin = next((f"--set {o}" for k, o in overridden.items()
-                       if key == k or key.startswith(k + ".")), source)
-        raise ScenarioError(origin, key, message) from None
+        raise ScenarioError(_origin(overridden, key, source), key, message) from None
+    scenario._overrides = overridden
+    return scenario
+
+
+def _origin(overridden: Mapping[str, str], key: str, source: str) -> str:
+    """``--set ITEM`` if `key` lies under an overridden key, else `source`."""
+    return next((f"--set {o}" for k, o in overridden.items()
+                 if key == k or key.startswith(k + ".")), source)
 
 
 def dump(scenario: Scenario) -> str:

@@ -69,6 +69,9 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
         key, sep, text = item.partition("=")
         if not sep or not key.strip() or not text.strip():
             raise ScenarioError(f"--grid {item}", "", "expected key.path=v1,v2,...")
+        if key.strip() in grid:
+            raise ScenarioError(f"--grid {item}", key.strip(), "given twice: give all its "
+                                "values in one --grid")
         try:
             grid[key.strip()] = [yaml.safe_load(v) for v in _split_top_level(text)]
         except yaml.YAMLError:
@@ -110,8 +113,8 @@ def points(grid: Mapping[str, Sequence[Any]]) -> Iterator[Row]:
 
 def plan(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str,
          samples: int = 0, seed: int = 0, uncertain: Sequence[Uncertainty] = ()) -> list[Task]:
-    """Every run of a sweep, validated: a bad key, value or uncertainty raises
-    `ScenarioError` before anything runs.
+    """Every run of a sweep, validated and assembled once: a bad key, value or uncertainty
+    raises `ScenarioError` before anything runs.
 
     Args:
       grid: scenario key → its values; the runs are their Cartesian product.
@@ -134,6 +137,11 @@ def plan(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str,
             tasks.append(Task(_key(variant, index), columns, variant, source))
     if len({t.key for t in tasks}) < len(tasks):
         raise ScenarioError("--grid", "", "a value repeats: two runs would be the same")
+    for task in tasks:  # what only building the plant and controller finds (e.g. q0, gains)
+        try:
+            assemble(task.scenario, task.source)
+        except ScenarioError as exc:
+            raise _from_grid(exc, origins) from None
     return tasks
 
 
@@ -158,10 +166,14 @@ def _variant(scenario: Scenario, values: Row, origins: Mapping[str, str],
         return with_overrides(scenario, [f"{k}={_yaml(v)}" for k, v in values.items()],
                               source)
     except ScenarioError as exc:
-        item = exc.source.removeprefix("--set ")
-        origin = origins.get(item.partition("=")[0])
-        raise ScenarioError(f"{origin} {item}" if origin else exc.source, exc.key,
-                            exc.message) from None
+        raise _from_grid(exc, origins) from None
+
+
+def _from_grid(exc: ScenarioError, origins: Mapping[str, str]) -> ScenarioError:
+    """The error, naming the grid or uncertainty entry instead of the ``--set`` it became."""
+    item = exc.source.removeprefix("--set ")
+    origin = origins.get(item.partition("=")[0])
+    return ScenarioError(f"{origin} {item}" if origin else exc.source, exc.key, exc.message)
 
 
 def _key(scenario: Scenario, sample: int) -> str:

@@ -127,6 +127,11 @@ def test_controller_is_the_two_stage_cascade_on_strokes_only() -> None:
      r"not a valve characteristic table"),
     ("controller={kind: pid, kp: 1}", r"controller\.kind: 'pid' is not available for plant "
      r"excavator \(allowed: dt_tdc, valve_pi\)"),
+    ("reference.time_constant=[0.04, 0.04, 0.1]", r"--set reference\.time_constant=\[0\.04, "
+     r"0\.04, 0\.1\]: reference\.time_constant: the excavator's bucket and cylinder velocity "
+     r"dynamics share one time constant \(allowed: a scalar\)"),
+    ("plant.q0=[0, 0, 0]", r"--set plant\.q0=\[0, 0, 0\]: plant\.q0: q=\[0\. 0\. 0\.\]: "
+     r"stick_cyl_slide stroke -0\.00584 m outside \[0\.0, 0\.08\] m"),
 ])
 def test_bad_excavator_input(override: str, message: str) -> None:
     sc = scenario.load(EXCAVATOR / "levelling_dt_tdc_0kg.yaml", [override])

@@ -59,6 +59,25 @@ def test_bad_values_name_file_key_and_what_is_allowed(override: str, expected: s
     assert "\n" not in str(info.value)
 
 
+@pytest.mark.parametrize(("override", "message"), [
+    ("plant.x0=.nan", r"plant\.x0: must be a finite number"),
+    ("inputs.x={kind: constant, value: .inf}", r"inputs\.x\.value: must be a finite number"),
+    ("period=1e-9", r"duration: gives 8e\+09 samples of period 1e-09 s \(allowed: at most "
+     r"10,000,000\)"),
+    ("joystick={max_cylinder_speed: -1}", r"joystick\.max_cylinder_speed: must be positive"),
+])
+def test_non_finite_and_oversized_values_are_refused(override: str, message: str) -> None:
+    with pytest.raises(ScenarioError, match=message):
+        scenario.load(BASE, [override])
+
+
+def test_errors_found_at_assembly_name_the_override() -> None:
+    sc = scenario.load(BASE, ["controller.gain=[[1, 2], [3, 4]]"])
+    with pytest.raises(ScenarioError, match=r"^--set controller\.gain=\[\[1, 2\], \[3, 4\]\]: "
+                       r"controller\.gain: must be a scalar or a 1x1 matrix"):
+        assemble(sc, str(BASE))
+
+
 def test_continuous_delay_must_be_a_multiple_of_the_period() -> None:
     with pytest.raises(ScenarioError, match=r"controller\.delay: must be an integer multiple "
                        r"\(>= 2\) of period: delay 0\.05 s, period 0\.03 s"):

@@ -12,6 +12,7 @@ import pytest
 from dtdc_twin import scenario
 from dtdc_twin import sweep as sweep_module
 from dtdc_twin.cli import main
+from dtdc_twin.paths import SCENARIOS_DIR
 from dtdc_twin.scenario import with_overrides
 from dtdc_twin.sweep import parse_uncertain, plan, read_rows, sweep
 from tests.helpers import FIRST_ORDER
@@ -191,3 +192,13 @@ def test_the_command_line_writes_results_a_heat_map_and_recordings(
     assert main(args) == 0  # resumed: nothing left to run, the same table
     again = capsys.readouterr()
     assert "nothing to run" in again.err and again.out == captured.out
+
+
+def test_a_grid_key_given_twice_and_an_unknown_metric_are_refused_up_front(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    path = str(SCENARIOS_DIR / "first_order" / "fig2_dt_tdc_T04.yaml")
+    assert main(["sweep", path, "--grid", "period=0.1", "--grid", "period=0.2"]) == 2
+    assert "period: given twice" in capsys.readouterr().err
+    assert main(["sweep", path, "--grid", "period=0.1,0.2", "--metric", "nope"]) == 2
+    assert "--metric: nope: not a metric of these runs (allowed: peak_error" in \
+        capsys.readouterr().err

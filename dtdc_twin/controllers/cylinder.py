@@ -67,6 +67,7 @@ class CylinderTDC:
 
     def reset(self) -> None:
         self.tdc.reset()
+        self._w = np.zeros(3)
 
     def step(self, v: Vector, setpoint: Vector) -> Vector:
         self._w = self.tdc.step(v, setpoint)
@@ -132,6 +133,7 @@ class JoystickCascade:
     def reset(self) -> None:
         self.loop.reset()
         self._s_prev: Vector | None = None
+        self._setpoint, self._v, self._status = np.zeros(3), np.zeros(3), np.zeros(1)
 
     def step(self, y: Vector, r: Vector) -> Vector:
         """u(k) from the measured strokes y [m] (3,) and the joystick command r (3,)."""

@@ -50,6 +50,13 @@ class ValveCharacteristic:
                              "make a (M,) grid with (M, 3) velocities")
         if np.any(np.diff(self.u) <= 0):
             raise ModelError("characteristic: u must be strictly increasing")
+        if not (np.all(np.isfinite(self.v)) and self.u[0] == -1.0 and self.u[-1] == 1.0):
+            raise ModelError("characteristic: u must span [-1, 1] and v be finite")
+        still = np.abs(self.v) <= STANDSTILL
+        if not (np.all(self.v[0] < -STANDSTILL) and np.all(self.v[-1] > STANDSTILL)
+                and np.all(still.any(axis=0))):
+            raise ModelError("characteristic: each cylinder must retract at u = -1, extend at "
+                             "u = +1 and stand still somewhere between (its dead zone)")
         monotone = np.maximum.accumulate(self.v, axis=0)
         for a in (self.u, monotone):
             a.setflags(write=False)

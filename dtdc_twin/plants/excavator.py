@@ -56,6 +56,10 @@ class ExcavatorPlant(MujocoPlant):
     input_names: tuple[str, ...] = ("u_boom", "u_stick", "u_bucket")
     sensor_names: tuple[str, ...] = ("s_boom", "s_stick", "s_bucket")
     tracked_names: tuple[str, ...] = ("vx", "vz", "omega")
+    #: the metrics `analyse` adds to a run's summary
+    metric_names: tuple[str, ...] = (
+        "peak_path_error", "peak_levelling_error", "peak_bucket_angle_drift",
+        "peak_loop_violation", *(f"rms_velocity_error_{c}" for c in names.HINGES))
     #: plot views for recordings and figures: title → series
     views: tuple[tuple[str, tuple[str, ...]], ...] = (
         ("Bucket velocity vs joystick", ("tracked", "desired", "input")),

@@ -23,7 +23,9 @@ def manipulator_design_model(arm: PointMassArm, u_min: Vector | None = None,
 
         f(x) = [x₂; −D(x₁)⁻¹ G(x₁)],  B(x) = [0; D(x₁)⁻¹],  B⁺ = [0  D(x₁)]
 
-    With these the general DT-TDC is eqs (13)–(15): u = G + D[φ₂ − δ₂(k−1)].
+    With these and the Euler reference F = I + T·A, G = T·B_d (eq 12) the general DT-TDC is
+    eqs (13)–(15): u = G + D[φ₂ − δ₂(k−1)]; with `discretization: exact` it is the same law
+    with (F − I)/T in place of A.
     """
     cache: dict[bytes, tuple[Vector, Vector, Vector]] = {}
 

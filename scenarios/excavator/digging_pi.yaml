@@ -4,7 +4,7 @@ description: >
   dips (V_z = -10 mm/s) and then curls (Omega = +0.3 rad/s) at the end, against a
   resisting soil force at the tip that ramps up to 10 N opposing the drag (+x) and 4 N
   pushing up (+z). Baseline: Gamma-inverse feed-forward plus PI on each cylinder's velocity
-  (kp = 10 per m/s, ki = 200 per m, the best of a 3x3 grid on levelling_pi_0kg). 0.2 kg in
+  (kp = 10 per m/s, ki = 200 per m, the middle of a 3x3 grid on levelling_pi_0kg). 0.2 kg in
   the bucket.
 plant:
   kind: excavator

@@ -3,8 +3,8 @@ description: >
   Paper Figs. 11-12: coordinated motion, V_z = 0, Omega = 0 and a V_x profile: a horizontal
   bucket stroke out (+40 mm/s) and back (-40 mm/s), like a levelling pass. Joystick layer
   (inverse Jacobian, eq 18) -> cylinder velocity set points -> per-cylinder DT-TDC (eq 16)
-  at T = 0.02 s (50 Hz PWM), desired velocity dynamics first order with 0.04 s (two PWM frames, the best of a
-  sweep of 0.03-0.2 s, see the README); only the
+  at T = 0.02 s (50 Hz PWM), desired velocity dynamics first order with 0.04 s (two PWM frames; the
+  report's sweep of 0.03-0.2 s shows the errors growing with it); only the
   displacement sensors are measured. A 0.2 kg payload in the bucket.
 plant:
   kind: excavator

@@ -4,8 +4,8 @@ description: >
   bucket stroke out (+40 mm/s) and back (-40 mm/s), like a levelling pass. Joystick layer
   (inverse Jacobian, eq 18) -> cylinder velocity set points -> baseline: Gamma inverse feed-forward plus PI on the cylinder velocity error
   (kp = 10 per m/s, ki = 200 per m: the middle of a 3x3 grid, see the README)
-  at T = 0.02 s (50 Hz PWM), desired velocity dynamics first order with 0.04 s (two PWM frames, the best of a
-  sweep of 0.03-0.2 s, see the README); only the
+  at T = 0.02 s (50 Hz PWM), desired velocity dynamics first order with 0.04 s (two PWM frames; the
+  report's sweep of 0.03-0.2 s shows the errors growing with it); only the
   displacement sensors are measured. Empty bucket.
 plant:
   kind: excavator
