@@ -246,8 +246,6 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    import os
-
     from dtdc_twin import scenario
     from dtdc_twin.assemble import assemble
     from dtdc_twin.errors import ScenarioError

@@ -178,7 +178,7 @@ def test_characteristic_has_the_dead_zone_and_is_monotone(valve: int, load: floa
     def velocity(s_value: float) -> float:
         s = np.zeros(3)
         s[valve] = s_value
-        return float(CIRCUIT.rod_velocity_command(s, force)[valve])
+        return float(CIRCUIT.solve(s, force).rod_velocity[valve])
 
     extend = np.array([velocity(x) for x in grid])
     retract = np.array([velocity(-x) for x in grid])

@@ -267,10 +267,6 @@ class HydraulicCircuit:
             rod_velocity=inverse_area * flow[:3],
         )
 
-    def rod_velocity_command(self, s: ArrayLike, force: ArrayLike) -> Vector:
-        """The ``intvelocity`` ctrl: rod velocities v [m/s], (3,); arguments as `solve`."""
-        return self.solve(s, force).rod_velocity
-
     def _bracketed_root(self, a: float, b: float, excess_a: float, excess_b: float,
                         p_load: Vector, gain: Vector) -> float:
         """P_s [Pa] in [a, b], where g(a) = excess_a < 0 ≤ excess_b = g(b) [m³/s];
