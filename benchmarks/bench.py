@@ -33,10 +33,10 @@ import numpy as np
 from dtdc_twin import recording, scenario
 from dtdc_twin.assemble import assemble
 from dtdc_twin.cli import versions
-from dtdc_twin.controllers.cylinder import JoystickCascade
+from dtdc_twin.machines.excavator.controllers import JoystickCascade
+from dtdc_twin.machines.excavator.plant import ExcavatorPlant
+from dtdc_twin.machines.mujoco_plant import MujocoPlant
 from dtdc_twin.paths import SCENARIOS_DIR
-from dtdc_twin.plants.excavator import ExcavatorPlant
-from dtdc_twin.plants.mujoco_plant import MujocoPlant
 from dtdc_twin.runner import run
 from dtdc_twin.sweep import sweep
 

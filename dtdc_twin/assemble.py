@@ -9,18 +9,25 @@ from typing import Literal
 import numpy as np
 
 from dtdc_twin.controllers.base import ControlAffineModel, Controller
-from dtdc_twin.controllers.baselines import ComputedTorque, JointPID
-from dtdc_twin.controllers.cylinder import CylinderTDC, JoystickCascade, ValvePI, VelocityLoop
 from dtdc_twin.controllers.dt_tdc import DiscreteTDC, FiniteDifferenceState
 from dtdc_twin.controllers.tdc import TimeDelayControl
 from dtdc_twin.errors import ModelError, ScenarioError
-from dtdc_twin.excavator.characteristic import SHIPPED, ValveCharacteristic
-from dtdc_twin.excavator.hydraulics import HydraulicParams
-from dtdc_twin.excavator.joystick import JoystickLayer
-from dtdc_twin.excavator.kinematics import ExcavatorGeometry
-from dtdc_twin.plants import first_order, two_link
-from dtdc_twin.plants.base import Plant
-from dtdc_twin.plants.excavator import ExcavatorPlant
+from dtdc_twin.machines.excavator.characteristic import SHIPPED, ValveCharacteristic
+from dtdc_twin.machines.excavator.controllers import (
+    CylinderTDC,
+    JoystickCascade,
+    ValvePI,
+    VelocityLoop,
+)
+from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
+from dtdc_twin.machines.excavator.joystick import JoystickLayer
+from dtdc_twin.machines.excavator.kinematics import ExcavatorGeometry
+from dtdc_twin.machines.excavator.plant import ExcavatorPlant
+from dtdc_twin.machines.first_order import plant as first_order
+from dtdc_twin.machines.two_link import plant as two_link
+from dtdc_twin.machines.two_link.baselines import ComputedTorque, JointPID
+from dtdc_twin.machines.two_link.point_mass import PointMassArm
+from dtdc_twin.plant import Plant
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.scenario import (
     ComputedTorqueConfig,
@@ -36,7 +43,6 @@ from dtdc_twin.scenario import (
     TwoLinkPlantConfig,
     ValvePIConfig,
 )
-from dtdc_twin.two_link.point_mass import PointMassArm
 
 #: Which controllers make sense on which plant, and the reference order each plant needs.
 CONTROLLERS = {

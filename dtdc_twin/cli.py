@@ -190,7 +190,7 @@ def _identify(args: argparse.Namespace) -> int:
     from dtdc_twin import scenario
     from dtdc_twin.assemble import build_excavator
     from dtdc_twin.errors import ScenarioError
-    from dtdc_twin.excavator.identification import identify
+    from dtdc_twin.machines.excavator.identification import identify
     from dtdc_twin.scenario import ExcavatorPlantConfig
 
     source = str(args.scenario)

@@ -26,8 +26,8 @@ from dm_control.rl import control
 from dm_env import specs
 
 from dtdc_twin.assemble import Assembly, assemble, reference_inputs
-from dtdc_twin.plants.base import Plant, Vector
-from dtdc_twin.plants.mujoco_plant import MujocoPlant
+from dtdc_twin.machines.mujoco_plant import MujocoPlant
+from dtdc_twin.plant import Plant, Vector
 from dtdc_twin.runner import desired_output, diverged, sample_times
 from dtdc_twin.scenario import Scenario
 from dtdc_twin.sensors import SampledSensor

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import LogNorm
 
-from dtdc_twin.excavator.characteristic import ValveCharacteristic
+from dtdc_twin.machines.excavator.characteristic import ValveCharacteristic
 from dtdc_twin.output import atomic_path
 from dtdc_twin.trajectory import Trajectory
 

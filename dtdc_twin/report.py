@@ -15,8 +15,8 @@ import numpy as np
 
 from dtdc_twin import scenario
 from dtdc_twin.assemble import assemble, build_excavator
-from dtdc_twin.excavator.characteristic import SHIPPED, ValveCharacteristic
-from dtdc_twin.excavator.identification import identify
+from dtdc_twin.machines.excavator.characteristic import SHIPPED, ValveCharacteristic
+from dtdc_twin.machines.excavator.identification import identify
 from dtdc_twin.metrics import summarize
 from dtdc_twin.output import atomic_path
 from dtdc_twin.paths import SCENARIOS_DIR

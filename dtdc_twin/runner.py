@@ -9,7 +9,7 @@ import numpy as np
 
 from dtdc_twin.assemble import Assembly, assemble, reference_inputs
 from dtdc_twin.metrics import final_error
-from dtdc_twin.plants.base import Plant
+from dtdc_twin.plant import Plant
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.scenario import Scenario
 from dtdc_twin.sensors import SampledSensor

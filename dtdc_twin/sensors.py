@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dtdc_twin.plants.base import Vector
+from dtdc_twin.plant import Vector
 
 
 class SampledSensor:

@@ -8,10 +8,10 @@ import pytest
 
 from dtdc_twin import scenario
 from dtdc_twin.assemble import assemble, build_excavator
-from dtdc_twin.controllers.cylinder import CylinderTDC, JoystickCascade
 from dtdc_twin.errors import ScenarioError
-from dtdc_twin.excavator.characteristic import RAMP, SHIPPED, ValveCharacteristic
-from dtdc_twin.excavator.identification import identify
+from dtdc_twin.machines.excavator.characteristic import RAMP, SHIPPED, ValveCharacteristic
+from dtdc_twin.machines.excavator.controllers import CylinderTDC, JoystickCascade
+from dtdc_twin.machines.excavator.identification import identify
 from dtdc_twin.paths import SCENARIOS_DIR
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.scenario import ExcavatorPlantConfig

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from dtdc_twin.errors import ModelError
-from dtdc_twin.excavator import kinematics as kin
-from dtdc_twin.excavator import names
-from dtdc_twin.excavator.joystick import JoystickLayer, JoystickStatus
-from dtdc_twin.excavator.model import SCENE_XML, build_model
+from dtdc_twin.machines.excavator import kinematics as kin
+from dtdc_twin.machines.excavator import names
+from dtdc_twin.machines.excavator.joystick import JoystickLayer, JoystickStatus
+from dtdc_twin.machines.excavator.model import SCENE_XML, build_model
 
 V_MAX = 0.04  # Cylinder speed limit in these tests [m/s].
 

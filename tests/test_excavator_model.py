@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from dtdc_twin.errors import ModelError
-from dtdc_twin.excavator import kinematics, names
-from dtdc_twin.excavator.model import (
+from dtdc_twin.machines.excavator import kinematics, names
+from dtdc_twin.machines.excavator.model import (
     build_model,
     home_angles,
     reset_to_home,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dtdc_twin.plants.first_order import FirstOrderPlant
+from dtdc_twin.machines.first_order.plant import FirstOrderPlant
 from dtdc_twin.signals import Step
 
 

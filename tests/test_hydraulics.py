@@ -12,7 +12,7 @@ import pytest
 from scipy.optimize import brentq
 
 from dtdc_twin.errors import ModelError
-from dtdc_twin.excavator.hydraulics import (
+from dtdc_twin.machines.excavator.hydraulics import (
     CircuitState,
     HydraulicCircuit,
     HydraulicParams,

@@ -10,9 +10,9 @@ from dtdc_twin import scenario
 from dtdc_twin.assemble import assemble
 from dtdc_twin.controllers.dt_tdc import DiscreteTDC, FiniteDifferenceState
 from dtdc_twin.errors import ScenarioError
+from dtdc_twin.machines.two_link.point_mass import PointMassArm
 from dtdc_twin.metrics import summarize
 from dtdc_twin.paths import SCENARIOS_DIR
-from dtdc_twin.two_link.point_mass import PointMassArm
 from tests.helpers import run_file
 
 TWO_LINK = SCENARIOS_DIR / "two_link"

@@ -8,9 +8,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from dtdc_twin.two_link import names, point_mass
-from dtdc_twin.two_link.model import SCENE_XML, build_model, set_payload_mass
-from dtdc_twin.two_link.point_mass import PointMassArm, point_mass_mjcf_model
+from dtdc_twin.machines.two_link import names, point_mass
+from dtdc_twin.machines.two_link.model import SCENE_XML, build_model, set_payload_mass
+from dtdc_twin.machines.two_link.point_mass import PointMassArm, point_mass_mjcf_model
 
 PAYLOADS = (0.0, 300.0, 1000.0)
 

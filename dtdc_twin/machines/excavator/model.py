@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dtdc_twin.errors import ModelError
-from dtdc_twin.excavator import names
+from dtdc_twin.machines.excavator import names
 from dtdc_twin.paths import MODELS_DIR
 
 EXCAVATOR_DIR = MODELS_DIR / "excavator"

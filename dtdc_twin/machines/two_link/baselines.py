@@ -14,8 +14,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dtdc_twin.controllers.base import Vector, saturate_with_antiwindup
+from dtdc_twin.machines.two_link.point_mass import PointMassArm
 from dtdc_twin.reference import LinearReference
-from dtdc_twin.two_link.point_mass import PointMassArm
 
 
 class _ReferenceFollower:

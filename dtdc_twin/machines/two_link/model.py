@@ -7,8 +7,8 @@ import math
 import mujoco
 import numpy as np
 
+from dtdc_twin.machines.two_link import names
 from dtdc_twin.paths import MODELS_DIR
-from dtdc_twin.two_link import names
 
 SCENE_XML = MODELS_DIR / "two_link_arm" / "scene.xml"
 PAYLOAD_BODY = names.PAYLOAD_BODY

@@ -10,11 +10,11 @@ import mujoco
 import numpy as np
 
 from dtdc_twin.controllers.base import ControlAffineModel
-from dtdc_twin.plants.base import Vector
-from dtdc_twin.plants.mujoco_plant import Event, MujocoPlant
-from dtdc_twin.two_link import names
-from dtdc_twin.two_link.model import build_model, set_payload_mass
-from dtdc_twin.two_link.point_mass import PointMassArm
+from dtdc_twin.machines.mujoco_plant import Event, MujocoPlant
+from dtdc_twin.machines.two_link import names
+from dtdc_twin.machines.two_link.model import build_model, set_payload_mass
+from dtdc_twin.machines.two_link.point_mass import PointMassArm
+from dtdc_twin.plant import Vector
 
 
 def manipulator_design_model(arm: PointMassArm, u_min: Vector | None = None,

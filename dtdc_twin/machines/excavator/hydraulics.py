@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dtdc_twin.errors import ModelError
-from dtdc_twin.plants.base import Vector
+from dtdc_twin.plant import Vector
 
 #: Newton iterations at most; the iteration is monotone and typically stops after 1–4.
 _MAX_NEWTON = 50

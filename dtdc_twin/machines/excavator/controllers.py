@@ -16,8 +16,8 @@ import numpy as np
 
 from dtdc_twin.controllers.base import ControlAffineModel, Vector, saturate_with_antiwindup
 from dtdc_twin.controllers.dt_tdc import DiscreteTDC
-from dtdc_twin.excavator.characteristic import ValveCharacteristic
-from dtdc_twin.excavator.joystick import JoystickLayer
+from dtdc_twin.machines.excavator.characteristic import ValveCharacteristic
+from dtdc_twin.machines.excavator.joystick import JoystickLayer
 from dtdc_twin.reference import LinearReference
 
 CYLINDERS = ("boom", "stick", "bucket")

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dtdc_twin.errors import ModelError
-from dtdc_twin.excavator import names
+from dtdc_twin.machines.excavator import names
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ import enum
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dtdc_twin.excavator.kinematics import (
+from dtdc_twin.machines.excavator.kinematics import (
     ExcavatorGeometry,
     jacobian,
     joint_angles,

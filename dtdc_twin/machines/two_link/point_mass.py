@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from dtdc_twin.two_link import names
+from dtdc_twin.machines.two_link import names
 
 GRAVITY = 9.81
 """Gravitational acceleration [m/s²] (MuJoCo's default, as in `arm.xml`)."""

@@ -1,7 +1,7 @@
 """The identified static valve characteristic Γ: PWM command → settled cylinder velocity.
 
 This is the controller's design model of the valves (paper eq 16, Fig. 10), measured on the
-twin by `dtdc_twin.excavator.identification`, never read from the hydraulic truth model.
+twin by `dtdc_twin.machines.excavator.identification`, never read from the hydraulic truth model.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from dtdc_twin.errors import ModelError
-from dtdc_twin.excavator import names
+from dtdc_twin.machines.excavator import names
 from dtdc_twin.output import atomic_path
 from dtdc_twin.paths import MODELS_DIR
 

@@ -13,8 +13,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dtdc_twin.excavator.characteristic import ValveCharacteristic
-from dtdc_twin.plants.excavator import ExcavatorPlant
+from dtdc_twin.machines.excavator.characteristic import ValveCharacteristic
+from dtdc_twin.machines.excavator.plant import ExcavatorPlant
 
 
 def identify(make_plant: Callable[[], ExcavatorPlant], period: float, points: int = 41,

@@ -8,16 +8,16 @@ from types import MappingProxyType
 import mujoco
 import numpy as np
 
-from dtdc_twin.excavator import names
-from dtdc_twin.excavator.hydraulics import (
+from dtdc_twin.machines.excavator import names
+from dtdc_twin.machines.excavator.hydraulics import (
     CircuitState,
     HydraulicCircuit,
     HydraulicParams,
     ServoBank,
 )
-from dtdc_twin.excavator.model import build_model, home_angles, set_configuration
-from dtdc_twin.plants.base import Vector
-from dtdc_twin.plants.mujoco_plant import MujocoPlant
+from dtdc_twin.machines.excavator.model import build_model, home_angles, set_configuration
+from dtdc_twin.machines.mujoco_plant import MujocoPlant
+from dtdc_twin.plant import Vector
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.signals import Signal
 from dtdc_twin.trajectory import Series, Trajectory

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from dtdc_twin.controllers.base import ControlAffineModel
-from dtdc_twin.plants.base import Vector
+from dtdc_twin.plant import Vector
 
 #: The design model of the paper's example: cos(x) is treated as unknown, f = 0, B = 1.
 DESIGN_MODEL = ControlAffineModel(f=lambda x: np.zeros(1), B=lambda x: np.ones((1, 1)))

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from dtdc_twin.plants.base import Vector
+from dtdc_twin.plant import Vector
 
 
 @dataclass(frozen=True)
