@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dtdc_twin.controllers.base import ControlAffineModel, Matrix, Vector
+from dtdc_twin.controllers.base import ControlAffineModel, Controller, Matrix, Vector, rows_times
 from dtdc_twin.reference import LinearReference
 
 
@@ -28,52 +29,65 @@ class DiscreteTDC:
     so that e(k+1) = (F + K) e(k) + ε(k), ε from the part of ρ outside range(B) and from
     T·BB⁺(δ(k) − δ(k−1)). At the first sample δ(−1) = 0 and x_d(0) = x(0) (assumed).
 
+    Steps n simulations at once (rows of x, r, u); they share K, F, G and the model. The
+    bracket of eq 6 and the next x_d come from one product per row,
+
+        [K e + (F − I) x + G r;  F x_d + G r] = [[F − I + K, −K, G], [0, F, G]] [x; x_d; r].
+
     Args:
       model: the a-priori design model (f, B, optional closed-form B⁺ and input bounds).
       reference: the desired dynamics (F, G) at the control period T.
-      gain: the error feedback K, (n, n); zero by default (allowed when F is stable).
+      gain: the error feedback K, (nx, nx); zero by default (allowed when F is stable).
     """
+
+    channels: Mapping[str, tuple[str, ...]] = MappingProxyType({})
+    """``delta_hat`` has the state's size: its channels are the design model's states."""
 
     def __init__(self, model: ControlAffineModel, reference: LinearReference,
                  gain: ArrayLike | None = None) -> None:
-        n = reference.n_states
+        nx = reference.n_states
         self.model = model
         self.reference = reference
         self.period = reference.period
-        self.gain: Matrix = np.zeros((n, n)) if gain is None else np.asarray(gain, float)
-        if self.gain.shape != (n, n):
-            raise ValueError(f"gain must be ({n}, {n}), got {self.gain.shape}")
-        self._F_minus_I = reference.F - np.eye(n)
-        self._feedback = bool(np.any(self.gain))
-        self.reset()
+        self.gain: Matrix = np.zeros((nx, nx)) if gain is None else np.asarray(gain, float)
+        if self.gain.shape != (nx, nx):
+            raise ValueError(f"gain must be ({nx}, {nx}), got {self.gain.shape}")
+        F, G, K = reference.F, reference.G, self.gain
+        self._law = np.block([[F - np.eye(nx) + K, -K, G],
+                              [np.zeros((nx, nx)), F, G]])
+        self._law.setflags(write=False)
+        self.reset(1)
 
-    def reset(self) -> None:
-        self._x_prev: Vector | None = None
-        self._drift_prev: Vector | None = None  # f_{k−1} + B_{k−1} u_{k−1}
-        self._x_d: Vector | None = None
-        self._delta = np.zeros(self.reference.n_states)
+    def reset(self, n: int) -> None:
+        """Forget the past; n simulations from now on."""
+        nx = self.reference.n_states
+        self._first = True
+        self._x_prev = np.zeros((n, nx))
+        self._drift_prev = np.zeros((n, nx))  # f_{k−1} + B_{k−1} u_{k−1}
+        self._x_d = np.zeros((n, nx))
+        self._delta = np.zeros((n, nx))
 
     def step(self, y: Vector, r: Vector) -> Vector:
-        """u(k) from the full state x(k) = y, (n,), and the reference input r(k), (m,)."""
-        x, T = y, self.period
-        if self._x_prev is not None and self._drift_prev is not None:
-            self._delta = (x - self._x_prev) / T - self._drift_prev
-        if self._x_d is None:
+        """u(k), (n, p), from the full states x(k) = y, (n, nx), and the reference inputs
+        r(k), (n, m)."""
+        x, T, nx = y, self.period, self._x_d.shape[1]
+        if self._first:
+            self._first = False
             self._x_d = x.copy()
+        else:
+            self._delta = (x - self._x_prev) / T - self._drift_prev
         f, B = self.model.f(x), self.model.B(x)
-        target = self._F_minus_I @ x + self.reference.G @ r
-        if self._feedback:
-            target += self.gain @ (x - self._x_d)
-        rho = target / T - f - self._delta
+        w = rows_times(self._law, np.concatenate([x, self._x_d, r], axis=1))
+        rho = w[:, :nx] / T - f - self._delta
         u = self.model.solve(x, B, rho)
         self._x_prev = x.copy()
-        self._drift_prev = f + B @ u
-        self._x_d = self.reference.F @ self._x_d + self.reference.G @ r
+        self._drift_prev = f + rows_times(B, u)
+        self._x_d = w[:, nx:]
         return u
 
     @property
     def diagnostics(self) -> Mapping[str, Vector]:
-        """``delta_hat``: δ(k−1), the estimate used at this sample, (n,)."""
+        """``delta_hat``: δ(k−1), the estimate used at this sample, (n, nx)."""
         return {"delta_hat": self._delta}
 
 
@@ -88,20 +102,22 @@ class FiniteDifferenceState:
       inner: a controller of the state (q, q̇), e.g. `DiscreteTDC`.
     """
 
-    def __init__(self, inner: DiscreteTDC) -> None:
+    def __init__(self, inner: Controller) -> None:
         self.inner = inner
         self.period = inner.period
-        self.reset()
+        self.channels = inner.channels
+        self.reset(1)
 
-    def reset(self) -> None:
-        self.inner.reset()
+    def reset(self, n: int) -> None:
+        """Forget the past; n simulations from now on."""
+        self.inner.reset(n)
         self._q_prev: Vector | None = None
 
     def step(self, y: Vector, r: Vector) -> Vector:
-        """u(k) from positions q(k) = y, (m,), and r(k)."""
-        v = np.zeros_like(y) if self._q_prev is None else (y - self._q_prev) / self.period
+        """u(k), (n, p), from positions q(k) = y, (n, m), and r(k), (n, m)."""
+        q_prev = y if self._q_prev is None else self._q_prev
         self._q_prev = y.copy()
-        return self.inner.step(np.concatenate([y, v]), r)
+        return self.inner.step(np.concatenate([y, (y - q_prev) / self.period], axis=1), r)
 
     @property
     def diagnostics(self) -> Mapping[str, Vector]:
