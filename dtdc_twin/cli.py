@@ -7,7 +7,7 @@ import dataclasses
 import json
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -122,9 +122,9 @@ def versions() -> dict[str, str]:
 
 def _run(args: argparse.Namespace) -> int:
     from dtdc_twin import recording, scenario
-    from dtdc_twin.assemble import assemble
+    from dtdc_twin.assemble import assemble, spec_of
     from dtdc_twin.metrics import summarize
-    from dtdc_twin.runner import run
+    from dtdc_twin.simulation import run
 
     source = str(args.scenario)
     sc = scenario.load(args.scenario, args.overrides)
@@ -136,19 +136,19 @@ def _run(args: argparse.Namespace) -> int:
             os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise DtdcError("--spawn: no display to open the Rerun viewer on (DISPLAY is not "
                         "set); write a file with --out and open it with `rerun FILE`")
-    parts = assemble(sc, source)
-    trajectory = run(sc, source, parts)
+    simulation = assemble(sc, source)
+    recorded = out is not None or args.spawn
+    trajectory = run(simulation, poses=recorded)
     summary = summarize(trajectory, sc.metrics)
-    if out is not None or args.spawn:
+    views = spec_of(sc).views
+    if recorded:
         content = recording.RecordingContent(
-            sc.name, scenario.dump(sc), versions(), summary.as_dict(),
-            views=getattr(parts.plant, "views", recording.DEFAULT_VIEWS),
-            model=getattr(parts.plant, "model", None))
+            sc.name, scenario.dump(sc), versions(), summary.as_dict(), views=views,
+            model=simulation.plant.model)
         recording.write(trajectory, content, out, spawn=args.spawn)
     if args.png is not None:
-        from dtdc_twin.plots import RUN_PANELS, plot_runs
-        plot_runs([(sc.name, trajectory)], args.png,
-                  getattr(parts.plant, "views", RUN_PANELS))
+        from dtdc_twin.plots import plot_runs
+        plot_runs([(sc.name, trajectory)], args.png, views)
     if args.json:
         print(json.dumps({"scenario": sc.name, **summary.as_dict(),
                           "recording": str(out) if out else None}, indent=2))
@@ -162,21 +162,21 @@ def _run(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     from dtdc_twin import scenario
-    from dtdc_twin.assemble import assemble
+    from dtdc_twin.assemble import assemble, simulate_batch, spec_of
     from dtdc_twin.metrics import summarize
-    from dtdc_twin.runner import run
 
-    loaded = [(str(p), scenario.load(p, args.overrides)) for p in args.scenarios]
+    sources = [str(p) for p in args.scenarios]
+    loaded = [scenario.load(p, args.overrides) for p in args.scenarios]
     if args.png is not None:
         check_writable(args.png, ".png", "--png")
-    assemblies = [assemble(sc, source) for source, sc in loaded]
-    runs = [(sc.name, run(sc, source, parts), sc)
-            for (source, sc), parts in zip(loaded, assemblies, strict=True)]
+    for sc, source in zip(loaded, sources, strict=True):  # every error before any run
+        assemble(sc, source)
+    trajectories = simulate_batch(loaded, sources)
+    runs = [(sc.name, tr, sc) for sc, tr in zip(loaded, trajectories, strict=True)]
     rows = [{"scenario": name, **summarize(tr, sc.metrics).as_dict()} for name, tr, sc in runs]
     if args.png is not None:
-        from dtdc_twin.plots import RUN_PANELS, plot_runs
-        plot_runs([(name, tr) for name, tr, _ in runs], args.png,
-                  getattr(assemblies[0].plant, "views", RUN_PANELS))
+        from dtdc_twin.plots import plot_runs
+        plot_runs([(name, tr) for name, tr, _ in runs], args.png, spec_of(loaded[0]).views)
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
@@ -188,17 +188,17 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _identify(args: argparse.Namespace) -> int:
     from dtdc_twin import scenario
-    from dtdc_twin.assemble import build_excavator
     from dtdc_twin.errors import ScenarioError
+    from dtdc_twin.machines.excavator import build_plant
+    from dtdc_twin.machines.excavator.config import ExcavatorScenario
     from dtdc_twin.machines.excavator.identification import identify
-    from dtdc_twin.scenario import ExcavatorPlantConfig
 
     source = str(args.scenario)
     sc = scenario.load(args.scenario, args.overrides)
-    config = sc.plant
-    if not isinstance(config, ExcavatorPlantConfig):
+    if not isinstance(sc, ExcavatorScenario):
         raise ScenarioError(source, "plant.kind", f"identify needs an excavator scenario "
-                            f"(allowed: excavator), got {config.kind}")
+                            f"(allowed: excavator), got {sc.plant.kind}")
+    config = sc.plant
     if args.points < 3 or args.points % 2 == 0:
         raise ScenarioError("--points", "", f"must be odd and >= 3, got {args.points}")
     for name in ("settle", "window"):
@@ -208,7 +208,8 @@ def _identify(args: argparse.Namespace) -> int:
     if args.png is not None:
         check_writable(args.png, ".png", "--png")
     characteristic = identify(
-        lambda: build_excavator(config, sc.period, sc.sensors.lowpass_time_constant, source),
+        lambda n: build_plant([config] * n, sc.period, sc.sensors.lowpass_time_constant,
+                              [source] * n),
         sc.period, args.points, args.settle, args.window)
     characteristic.save(args.out)
     if args.png is not None:
@@ -247,7 +248,7 @@ def _check(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     from dtdc_twin import scenario
-    from dtdc_twin.assemble import assemble
+    from dtdc_twin.assemble import spec_of
     from dtdc_twin.errors import ScenarioError
     from dtdc_twin.sweep import RESULTS, parse_grid, parse_uncertain, sweep, write_csv
 
@@ -258,7 +259,7 @@ def _sweep(args: argparse.Namespace) -> int:
         raise ScenarioError("sweep", "", "nothing to sweep: give --grid KEY=V1,V2,... "
                             "and/or --samples N")
     _check_sweep_outputs(args)
-    _check_metric_name(args.metric, assemble(sc, source).plant)
+    _check_metric_name(args.metric, spec_of(sc).metric_units)
     jobs = os.cpu_count() or 1 if args.jobs is None else args.jobs
     try:
         rows = sweep(sc, grid, source, samples=args.samples, seed=args.seed,
@@ -283,13 +284,14 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_metric_name(metric: str, plant: Any) -> None:
-    """`metric` is a summary metric of every run or one the plant adds: checked up front."""
+def _check_metric_name(metric: str, machine_metrics: Iterable[str]) -> None:
+    """`metric` is a summary metric of every run or one the machine adds: checked up
+    front."""
     from dtdc_twin.errors import ScenarioError
     from dtdc_twin.metrics import Summary
 
     allowed = [f.name for f in dataclasses.fields(Summary) if f.type in ("float", float)]
-    allowed += list(getattr(plant, "metric_names", ()))
+    allowed += list(machine_metrics)
     if metric not in allowed:
         raise ScenarioError("--metric", metric, f"not a metric of these runs (allowed: "
                             f"{', '.join(allowed)})")

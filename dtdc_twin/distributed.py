@@ -4,6 +4,7 @@ cluster. Results come back as they finish, whatever the order of the items."""
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -61,8 +62,10 @@ def _on_processes(fn: Callable[[T], R], items: Sequence[T], jobs: int) -> Iterat
 
 
 def _ignore_interrupts() -> None:
-    """Ctrl-C is the parent's to handle (see `_terminate`)."""
+    """Ctrl-C is the parent's to handle (see `_terminate`); each worker's batches step on
+    one thread (the workers share the CPUs)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.environ["DTDC_TWIN_THREADS"] = "1"
 
 
 def _terminate(pool: ProcessPoolExecutor) -> None:

@@ -31,5 +31,23 @@ class ModelError(DtdcError, ValueError):
     """An MJCF model could not be built with the requested parameters."""
 
 
+class ParameterError(ModelError):
+    """A component refused one of its parameters.
+
+    Attributes:
+      parameter: the parameter's name as the component knows it (``period``,
+        ``substeps``, ``q0``, …); the machine's builder maps it to the scenario key.
+      message: what is wrong and what is allowed.
+      simulation: the index of the simulation of a batch whose value it is, or None for a
+        parameter shared by the batch.
+    """
+
+    def __init__(self, parameter: str, message: str, simulation: int | None = None) -> None:
+        self.parameter = parameter
+        self.message = message
+        self.simulation = simulation
+        super().__init__(f"{parameter}: {message}")
+
+
 class OutputError(DtdcError, OSError):
     """An output file could not be written."""

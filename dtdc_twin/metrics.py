@@ -7,7 +7,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from dtdc_twin.scenario import MetricsConfig
+from dtdc_twin.config import MetricsConfig
+from dtdc_twin.simulation import final_error
 from dtdc_twin.trajectory import Trajectory
 
 
@@ -45,12 +46,6 @@ class Summary:
         return out | dict(self.extras)
 
 
-def final_error(trajectory: Trajectory, config: MetricsConfig) -> float:
-    """max |e| over t ≥ t_end − final_window."""
-    t, e = trajectory.t, trajectory["error"]
-    return float(np.max(np.abs(e[t >= t[-1] - config.final_window + 1e-12])))
-
-
 def summarize(trajectory: Trajectory, config: MetricsConfig) -> Summary:
     t, e, u = trajectory.t, trajectory["error"], trajectory["control"]
     after = e[t >= config.transient - 1e-12]
@@ -64,7 +59,7 @@ def summarize(trajectory: Trajectory, config: MetricsConfig) -> Summary:
         rms_error=float(np.sqrt(np.mean(e**2))),
         peak_error_after=float(np.max(np.abs(after))),
         rms_error_after=float(np.sqrt(np.mean(after**2))),
-        final_error=final_error(trajectory, config),
+        final_error=final_error(trajectory, config.final_window),
         control_rms=float(np.sqrt(np.mean(u**2))),
         control_peak=float(np.max(np.abs(u))),
         sim_time=sim_time,

@@ -14,20 +14,14 @@ import numpy as np
 from matplotlib.colors import LogNorm
 
 from dtdc_twin.machines.excavator.characteristic import ValveCharacteristic
+from dtdc_twin.machines.spec import DEFAULT_VIEWS
 from dtdc_twin.output import atomic_path
 from dtdc_twin.trajectory import Trajectory
 
+
 #: Panels of a run figure: title → series drawn in it (those that exist).
-RUN_PANELS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("tracked vs desired", ("tracked", "desired")),
-    ("tracking error", ("error",)),
-    ("control", ("control",)),
-    ("disturbance / estimate", ("truth/disturbance", "controller/delta_hat")),
-)
-
-
 def plot_runs(runs: Sequence[tuple[str, Trajectory]], path: str | Path,
-              panels: Sequence[tuple[str, Sequence[str]]] = RUN_PANELS) -> None:
+              panels: Sequence[tuple[str, Sequence[str]]] = DEFAULT_VIEWS) -> None:
     """One column per run, one row per panel, shared time axis."""
     rows = [(title, names) for title, names in panels
             if any(n in tr.series for _, tr in runs for n in names)]

@@ -21,20 +21,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from dtdc_twin.machines.spec import DEFAULT_VIEWS
 from dtdc_twin.output import atomic_path
 from dtdc_twin.trajectory import Trajectory
 
 APP_ID = "dtdc_twin"
 TIMELINE = "sim_time"
-
-#: Plot views of the default blueprint: title → series shown in it (those that exist).
-DEFAULT_VIEWS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("State vs desired", ("tracked", "desired", "measured", "input")),
-    ("Tracking error", ("error",)),
-    ("Control", ("control", "truth/torque")),
-    ("Disturbance and its estimate", ("truth/disturbance", "controller/delta_hat")),
-)
-
 
 @dataclass(frozen=True)
 class RecordingContent:
@@ -45,7 +37,7 @@ class RecordingContent:
       scenario_yaml: the effective scenario, as YAML.
       versions: package → version, stored in the recording.
       summary: metric → value, stored as a table.
-      views: plot layout, as `DEFAULT_VIEWS`.
+      views: plot layout: the machine's views (`dtdc_twin.machines.spec.View`).
       model: the MuJoCo model of the plant, for the 3D view (with the trajectory's body
         poses); None for plants without one.
     """

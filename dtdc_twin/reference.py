@@ -90,10 +90,21 @@ class LinearReference:
         return self.G.shape[1]
 
     def simulate(self, r: ArrayLike, x0: ArrayLike) -> NDArray[np.float64]:
-        """States x_d(k), k = 0 … N−1, for inputs r (N, m) from x_d(0) = x0 (n,): (N, n)."""
-        r = np.asarray(r, dtype=float).reshape(-1, self.n_inputs)
-        x = np.empty((r.shape[0], self.n_states))
-        x[0] = x0
-        for k in range(r.shape[0] - 1):
-            x[k + 1] = self.F @ x[k] + self.G @ r[k]
+        """States x_d(k), k = 0 … N−1, for inputs r (…, N, m) from x_d(0) = x0 (…, n):
+        (…, N, n), the leading axes (simulations of a batch) each on their own."""
+        r = np.asarray(r, dtype=float)
+        x0 = np.asarray(x0, dtype=float)
+        lead = np.broadcast_shapes(r.shape[:-2], x0.shape[:-1])
+        r = np.broadcast_to(r, (*lead, *r.shape[-2:]))
+        x = np.empty((*lead, r.shape[-2], self.n_states))
+        x[..., 0, :] = x0
+        for k in range(r.shape[-2] - 1):
+            x[..., k + 1, :] = apply(self.F, x[..., k, :]) + apply(self.G, r[..., k, :])
         return x
+
+
+def apply(M: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """M x for each row of x: (a, b) and (…, b) → (…, a). A stacked product, so that a row's
+    result does not depend on how many rows there are (a 2-D ``x @ M.T`` goes through BLAS
+    kernels whose rounding depends on the number of rows)."""
+    return np.matmul(M, x[..., None])[..., 0]

@@ -14,15 +14,15 @@ from typing import Any
 import numpy as np
 
 from dtdc_twin import scenario
-from dtdc_twin.assemble import assemble, build_excavator
+from dtdc_twin.assemble import simulate_batch, spec_of
+from dtdc_twin.machines.excavator import build_plant
 from dtdc_twin.machines.excavator.characteristic import SHIPPED, ValveCharacteristic
+from dtdc_twin.machines.excavator.config import ExcavatorPlantConfig
 from dtdc_twin.machines.excavator.identification import identify
 from dtdc_twin.metrics import summarize
 from dtdc_twin.output import atomic_path
 from dtdc_twin.paths import SCENARIOS_DIR
-from dtdc_twin.plots import RUN_PANELS, plot_characteristic, plot_runs, plot_sweep
-from dtdc_twin.runner import run
-from dtdc_twin.scenario import ExcavatorPlantConfig
+from dtdc_twin.plots import plot_characteristic, plot_runs, plot_sweep
 from dtdc_twin.sweep import sweep
 
 FO, TL, EX = (SCENARIOS_DIR / d for d in ("first_order", "two_link", "excavator"))
@@ -64,18 +64,15 @@ def _fmt(value: Any) -> str:
 
 
 def _runs(paths: Sequence[Path], *overrides: str) -> list[tuple[str, Any, Any, Any]]:
-    """(name, trajectory, summary, assembly) of each scenario."""
-    out = []
-    for path in paths:
-        sc = scenario.load(path, list(overrides))
-        parts = assemble(sc, str(path))
-        tr = run(sc, str(path), parts)
-        out.append((sc.name, tr, summarize(tr, sc.metrics), parts))
-    return out
+    """(name, trajectory, summary, scenario) of each scenario."""
+    loaded = [scenario.load(path, list(overrides)) for path in paths]
+    trajectories = simulate_batch(loaded, [str(p) for p in paths])
+    return [(sc.name, tr, summarize(tr, sc.metrics), sc)
+            for sc, tr in zip(loaded, trajectories, strict=True)]
 
 
 def _plot(report: Report, runs: list[tuple[str, Any, Any, Any]], name: str, caption: str) -> None:
-    views = getattr(runs[0][3].plant, "views", RUN_PANELS)
+    views = spec_of(runs[0][3]).views
     plot_runs([(n, tr) for n, tr, _, _ in runs], report.figure(name, caption), views)
 
 
@@ -146,7 +143,8 @@ def excavator(report: Report) -> None:
     sc = scenario.load(EX / "hold_payload.yaml", ["plant.payload_mass=0"])
     config = sc.plant
     assert isinstance(config, ExcavatorPlantConfig)
-    fresh = identify(lambda: build_excavator(config, sc.period, None, "report"), sc.period)
+    fresh = identify(lambda n: build_plant([config] * n, sc.period, None, ["report"] * n),
+                     sc.period)
     plot_characteristic(fresh, report.figure("fig10_valve_characteristic.png", "Fig. 10"),
                         "identified on the twin, empty bucket, home pose")
     shipped = ValveCharacteristic.load(SHIPPED)

@@ -19,19 +19,14 @@ import numpy as np
 import yaml
 from pydantic import ValidationError
 
-from dtdc_twin.assemble import Assembly, assemble
+from dtdc_twin.assemble import assemble, batches, spec_of
+from dtdc_twin.config import NormalUncertainty, Uncertainty, UniformUncertainty
 from dtdc_twin.distributed import map_unordered
 from dtdc_twin.errors import DtdcError, OutputError, ScenarioError
 from dtdc_twin.metrics import Summary, summarize
 from dtdc_twin.output import atomic_path
-from dtdc_twin.runner import run
-from dtdc_twin.scenario import (
-    NormalUncertainty,
-    Scenario,
-    Uncertainty,
-    UniformUncertainty,
-    with_overrides,
-)
+from dtdc_twin.scenario import Scenario, with_overrides
+from dtdc_twin.simulation import run_batch
 from dtdc_twin.trajectory import Trajectory
 
 Row = dict[str, Any]
@@ -137,9 +132,9 @@ def plan(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str,
             tasks.append(Task(_key(variant, index), columns, variant, source))
     if len({t.key for t in tasks}) < len(tasks):
         raise ScenarioError("--grid", "", "a value repeats: two runs would be the same")
-    for task in tasks:  # what only building the plant and controller finds (e.g. q0, gains)
+    for group in batches([t.scenario for t in tasks]):  # what only building finds (q0, gains)
         try:
-            assemble(task.scenario, task.source)
+            assemble([tasks[i].scenario for i in group], [tasks[i].source for i in group])
         except ScenarioError as exc:
             raise _from_grid(exc, origins) from None
     return tasks
@@ -188,12 +183,16 @@ def sweep(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str, *,
     """Run `scenario` at every grid point (× `samples`); a run that fails or diverges is a
     row with its status, never an exception.
 
+    The runs go in batches (`dtdc_twin.assemble.batches`: the runs that differ only in
+    keys a batch may vary, such as payloads, hydraulic parameters or noise seeds, step
+    together), split so that every worker has one at least.
+
     Args:
       grid, samples, seed, uncertain: the runs, as `plan`.
-      jobs, scheduler: where they run, as `distributed.map_unordered`.
-      out: a folder: ``results.csv`` gets each row as its run finishes, and the runs already
-        in it are not repeated; with `record`, ``runs/<key>.rrd`` per run (on the worker's
-        machine).
+      jobs, scheduler: where the batches run, as `distributed.map_unordered`.
+      out: a folder: ``results.csv`` gets each row as its batch finishes, and the runs
+        already in it are not repeated; with `record`, ``runs/<key>.rrd`` per run (on the
+        worker's machine).
       progress: wraps the finished rows (see `Progress`).
 
     Returns:
@@ -204,8 +203,12 @@ def sweep(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str, *,
     done = {t.key: results.rows[t.key] for t in tasks if results and t.key in results.rows}
     todo = [t for t in tasks if t.key not in done]
     record_dir = (out / "runs").absolute() if out is not None and record else None
-    finished = map_unordered(functools.partial(evaluate, record_dir=record_dir), todo,
-                             jobs, scheduler)
+    workers = jobs if scheduler is None else max(jobs, 1)
+    chunks = [[todo[i] for i in piece] for group in batches([t.scenario for t in todo])
+              for piece in _split(group, workers)]
+    finished = (row for rows in map_unordered(
+        functools.partial(evaluate_batch, record_dir=record_dir), chunks, jobs, scheduler)
+        for row in rows)
     for row in progress(finished, len(todo)) if progress else finished:
         if results is not None:
             results.append(row)
@@ -213,34 +216,53 @@ def sweep(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str, *,
     return [done[t.key] for t in tasks]
 
 
-def evaluate(task: Task, record_dir: Path | None = None) -> Row:
-    """The task's row: ``key``, `Task.point`, then the `Summary` fields, or a ``status``
-    of ``error: …`` if the run raised. With `record_dir`, also ``<key>.rrd`` there."""
-    row: Row = {"key": task.key, **task.point}
+def _split(group: list[int], parts: int) -> list[list[int]]:
+    """`group` cut into `parts` nearly equal pieces (fewer if it is shorter)."""
+    size = max(1, math.ceil(len(group) / max(parts, 1)))
+    return [group[i:i + size] for i in range(0, len(group), size)]
+
+
+def evaluate_batch(tasks: Sequence[Task], record_dir: Path | None = None) -> list[Row]:
+    """The tasks' rows (they share a batch): ``key``, `Task.point`, then the `Summary`
+    fields, or a ``status`` of ``error: …`` for a run that raised (a batch that raises is
+    run again run by run, so that one bad run does not take the others with it). With
+    `record_dir`, also ``<key>.rrd`` there."""
     try:
-        parts = assemble(task.scenario, task.source)
-        trajectory = run(task.scenario, task.source, parts)
-        summary = summarize(trajectory, task.scenario.metrics)
-        if record_dir is not None:
-            _record(task, parts, trajectory, summary, record_dir / f"{task.key}.rrd")
+        simulation = assemble([t.scenario for t in tasks], [t.source for t in tasks])
+        trajectories = run_batch(simulation, poses=record_dir is not None)
+        model = simulation.plant.model
+        return [_row(t, tr, record_dir, model) for t, tr in zip(tasks, trajectories,
+                                                                 strict=True)]
     except Exception as exc:  # whatever fails, the sweep goes on and the row tells
+        if len(tasks) > 1:
+            return [row for t in tasks for row in evaluate_batch([t], record_dir)]
         text = str(exc) if isinstance(exc, DtdcError) else f"{type(exc).__name__}: {exc}"
-        row["status"] = "error: " + " ".join(text.split())
-    else:
-        row.update(summary.as_dict())
-    return row
+        return [{"key": tasks[0].key, **tasks[0].point, "status": "error: " + " ".join(
+            text.split())}]
 
 
-def _record(task: Task, parts: Assembly, trajectory: Trajectory, summary: Summary,
-            path: Path) -> None:
+def evaluate(task: Task, record_dir: Path | None = None) -> Row:
+    """The row of one task (a batch of one)."""
+    return evaluate_batch([task], record_dir)[0]
+
+
+def _row(task: Task, trajectory: Trajectory, record_dir: Path | None, model: Any) -> Row:
+    summary = summarize(trajectory, task.scenario.metrics)
+    if record_dir is not None:
+        _record(task, trajectory, summary, record_dir / f"{task.key}.rrd", model)
+    return {"key": task.key, **task.point, **summary.as_dict()}
+
+
+def _record(task: Task, trajectory: Trajectory, summary: Summary, path: Path,
+            model: Any) -> None:
     from dtdc_twin import recording
     from dtdc_twin.cli import versions
     from dtdc_twin.scenario import dump
 
+    spec = spec_of(task.scenario)
     content = recording.RecordingContent(
         f"{task.scenario.name}_{task.key}", dump(task.scenario), versions(), summary.as_dict(),
-        views=getattr(parts.plant, "views", recording.DEFAULT_VIEWS),
-        model=getattr(parts.plant, "model", None))
+        views=spec.views, model=model)
     recording.write(trajectory, content, path)
 
 

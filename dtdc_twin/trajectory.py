@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from dtdc_twin.reference import LinearReference
 
 
 @dataclass(frozen=True)
@@ -30,7 +34,9 @@ class Trajectory:
         ``controller/<name>`` diagnostics and plant extras.
       status: ``converged``, ``completed`` or ``diverged``.
       diverged_at: time [s] the run was stopped, if it diverged.
-      wall_time: wall-clock time of the simulation loop [s].
+      reason: why it was stopped (an error beyond the bound, a non-finite control), or "".
+      wall_time: wall-clock time of the simulation loop [s]; for a run of a batch, the
+        batch's loop time divided by its number of simulations.
       body_poses: for MuJoCo plants, every body's pose per sample, (N, nbody, 7):
         position [m] then quaternion (w, x, y, z); None otherwise.
       metrics: the plant's own figures of merit (e.g. the excavator's path errors).
@@ -41,6 +47,7 @@ class Trajectory:
     status: str
     diverged_at: float | None
     wall_time: float
+    reason: str = ""
     body_poses: NDArray[np.float64] | None = None
     metrics: Mapping[str, float] = field(default_factory=dict)
 
@@ -53,3 +60,8 @@ class Trajectory:
         if self.diverged_at is not None:
             return f"diverged at t = {self.diverged_at:.3f} s"
         return self.status
+
+
+#: A machine's own analysis of a finished run: (trajectory, the reference at its period) →
+#: (figures of merit by name, derived series by name).
+Analysis = Callable[[Trajectory, "LinearReference"], tuple[dict[str, float], dict[str, Series]]]

@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from dtdc_twin import scenario
+from dtdc_twin.assemble import simulate
 from dtdc_twin.paths import SCENARIOS_DIR
-from dtdc_twin.runner import run
 from dtdc_twin.trajectory import Trajectory
 
 FIRST_ORDER = SCENARIOS_DIR / "first_order"
@@ -14,4 +14,4 @@ FIRST_ORDER = SCENARIOS_DIR / "first_order"
 
 def run_file(path: Path, *overrides: str) -> tuple[scenario.Scenario, Trajectory]:
     sc = scenario.load(path, list(overrides))
-    return sc, run(sc, str(path))
+    return sc, simulate(sc, str(path))

@@ -1,28 +1,36 @@
-"""What the MuJoCo plants share: a compiled model stepped `nstep` physics steps per sample.
+"""What the MuJoCo machines share: n simulations of one model in a `mujoco.batch.Batch`.
 
-A control sample is held with `mj_step(m, d, nstep)`. When the scenario asks for an analog
-low-pass on the sensors, or an event (a payload picked up or dropped) falls inside a sample,
-the sample is stepped in chunks and the filter integrated between them.
+A control sample is held with the batch's `step(nstep=…)` (the same state as nstep calls
+of `mj_step`, simulation by simulation, on a thread pool). A period is cut into update
+chunks, where the machine updates its actuator models (the excavator's hydraulics) and the
+analog sensor low-pass is integrated; an event (a payload picked up or dropped) falling
+inside a chunk splits the stepping there, not the updates, so that no simulation's
+trajectory depends on the others' events.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from mujoco import batch as mj_batch
+from numpy.typing import NDArray
 
+from dtdc_twin.errors import ParameterError
 from dtdc_twin.plant import Vector
 
 
 @dataclass(frozen=True)
 class Event:
-    """Something that happens to the plant at `time` [s] (e.g. a payload change)."""
+    """Something that happens to one simulation at `time` [s]: ``apply(batch, i)`` changes
+    simulation i (e.g. its payload mass, then ``batch.set_const(ids=[i])``)."""
 
     time: float
-    apply: Callable[[mujoco.MjModel, mujoco.MjData], None]
+    apply: Callable[[mj_batch.Batch, int], None]
 
 
 def steps_per_period(model: mujoco.MjModel, period: float) -> int:
@@ -30,94 +38,137 @@ def steps_per_period(model: mujoco.MjModel, period: float) -> int:
     ratio = period / model.opt.timestep
     nstep = round(ratio)
     if nstep < 1 or abs(ratio - nstep) > 1e-6 * ratio:
-        raise ValueError(f"period {period} s is not an integer multiple of the physics "
-                         f"timestep {model.opt.timestep} s")
+        raise ParameterError("period", f"{period} s is not an integer multiple of the "
+                             f"physics timestep {model.opt.timestep} s")
     return nstep
 
 
+def threads(n: int) -> int:
+    """Threads of a batch of n simulations: one per CPU, at most one per simulation; the
+    ``DTDC_TWIN_THREADS`` environment variable caps it (sweep workers set it to 1)."""
+    cap = int(os.environ.get("DTDC_TWIN_THREADS", "0") or 0) or os.cpu_count() or 1
+    return max(1, min(n, cap))
+
+
 class MujocoPlant:
-    """Base of the MuJoCo plants. Subclasses set the ctrl from u in `_apply` and define the
-    sensor and truth channels; `measured_sensors` names the MJCF sensors the controller gets
-    (position-stage sensors: jointpos of hinges and cylinder slides).
+    """Base of the MuJoCo machines. Subclasses set the initial state in `_initial_state`,
+    turn u into ctrl in `_apply` / `_before_chunk`, and define the sensor and truth
+    channels; `measured_joints` names the joints whose positions the sensors measure (the
+    machines' position sensors are MJCF ``jointpos`` sensors: hinge angles, cylinder
+    strokes).
 
     Args:
-      model: the compiled model (owned by the plant: events may change it).
+      model: the compiled model (shared by the simulations; per-simulation fields in the
+        batch).
+      n: number of simulations.
       period: control period [s], an integer multiple of the model's timestep.
-      measured_sensors: MJCF names of the measured sensors, in sensor_names order.
+      measured_joints: MJCF names of the measured joints, in sensor_names order.
       filter_time_constant: τ_f [s] of the analog low-pass before sampling, None for none.
-      events: things that happen during the run, applied at the physics step at their time.
-      max_chunk: most physics steps between two calls of `_before_chunk` (None: a period).
+      events: per simulation, the things that happen to it during the run.
+      substeps: update chunks per period (dividing its physics steps).
     """
 
-    def __init__(self, model: mujoco.MjModel, period: float, measured_sensors: Sequence[str],
-                 filter_time_constant: float | None, events: Sequence[Event] = (),
-                 max_chunk: int | None = None) -> None:
+    def __init__(self, model: mujoco.MjModel, n: int, period: float,
+                 measured_joints: Sequence[str], filter_time_constant: float | None,
+                 events: Sequence[Sequence[Event]] = (), substeps: int = 1) -> None:
         self.model = model
-        self.data = mujoco.MjData(model)
+        self.n = n
         self.period = period
         self.nstep = steps_per_period(model, period)
+        if substeps < 1 or self.nstep % substeps:
+            raise ParameterError("substeps", f"{substeps} updates per period must divide the "
+                                 f"{self.nstep} physics steps of a period")
+        chunk = self.nstep // substeps
         self.filter_time_constant = filter_time_constant
-        self.events = sorted(events, key=lambda e: e.time)
-        self._sensor_index = np.concatenate([
-            np.arange(model.sensor_adr[i], model.sensor_adr[i] + model.sensor_dim[i])
-            for i in (model.sensor(name).id for name in measured_sensors)])
-        self._initial_model = (model.body_mass.copy(), model.body_inertia.copy())
-        # filter chunk: ≤ τ_f/10 so that the held-input discretization is accurate
-        self._chunk = self.nstep if filter_time_constant is None else max(
-            1, min(self.nstep, math.floor(filter_time_constant / 10 / model.opt.timestep)))
-        self._chunk = min(self._chunk, max_chunk or self.nstep)
+        if filter_time_constant is not None:  # ≤ τ_f/10: the held-input discretization is exact
+            chunk = max(1, min(chunk, math.floor(filter_time_constant / 10
+                                                 / model.opt.timestep)))
+        self._chunks = [min(chunk, self.nstep - start) for start in range(0, self.nstep, chunk)]
+        self.batch = mj_batch.Batch(model, nsim=n, nthread=threads(n))
+        self.qpos = self.batch.bind("qpos")
+        self.qvel = self.batch.bind("qvel")
+        self.ctrl = self.batch.bind("ctrl")
+        self.xpos = self.batch.bind("xpos")
+        self.xquat = self.batch.bind("xquat")
+        self._measured = np.array([model.joint(j).qposadr[0] for j in measured_joints])
+        self.events = [sorted(e, key=lambda event: event.time) for e in events] or [[]] * n
+        self._body_mass = model.body_mass.copy()
 
     # -- subclass interface -------------------------------------------------------------
 
     def _initial_state(self) -> None:
-        """Put `self.data` at the scenario's initial state (qpos, act, …)."""
+        """Write every simulation's initial state (qpos, act, …) into the batch."""
         raise NotImplementedError
 
     def _apply(self, u: Vector) -> None:
-        """Take the input u, held over the coming period (default: into `data.ctrl`)."""
-        self.data.ctrl[:] = u
+        """Take the inputs u (n, p), held over the coming period (default: into ctrl)."""
+        self.ctrl[:] = u
 
-    def _before_chunk(self, n: int) -> None:
-        """Called before each chunk of n physics steps (e.g. to update actuator models)."""
+    def _before_chunk(self, steps: int) -> None:
+        """Called before each update chunk of `steps` physics steps, starting at
+        `chunk_time` [s]."""
 
     # -- Plant ---------------------------------------------------------------------------
 
     def reset(self) -> None:
-        self.model.body_mass[:], self.model.body_inertia[:] = self._initial_model
-        mujoco.mj_resetData(self.model, self.data)
-        mujoco.mj_setConst(self.model, self.data)
+        b = self.batch
+        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        if b.expanded("body_mass") is not None:
+            b.expand("body_mass")[:] = self._body_mass
+        self._set_masses()
+        b.set_const()
         self._initial_state()
-        mujoco.mj_forward(self.model, self.data)
-        self.time = 0.0
-        self._pending = list(self.events)
+        b.forward()
+        self.step_count = 0
+        self.chunk_time = 0.0
+        self._pending = [list(e) for e in self.events]
         self._apply_due_events(0)
         self._filtered = self._raw_measurement()
 
-    def advance(self, u: Vector, duration: float) -> None:
-        m, d = self.model, self.data
+    def _set_masses(self) -> None:
+        """Write per-simulation model masses (e.g. payloads) before `set_const`."""
+
+    def advance(self, u: Vector, active: NDArray[np.bool_]) -> None:
+        b, dt = self.batch, self.model.opt.timestep
+        ids = None if active.all() else np.flatnonzero(active)
         self._apply(u)
-        steps = round(duration / m.opt.timestep)
-        k0 = round(self.time / m.opt.timestep)
-        done = 0
-        while done < steps:
-            n = min(self._chunk, steps - done)
-            if self._pending:
-                n = min(n, round(self._pending[0].time / m.opt.timestep) - (k0 + done))
-            self._before_chunk(n)
-            mujoco.mj_step(m, d, n)
-            done += n
+        start, end = self.step_count, self.step_count + self.nstep
+        for steps in self._chunks:
+            self.chunk_time = start * dt
+            self._before_chunk(steps)
+            stop = start + steps
+            for cut in self._event_steps(start, stop):
+                stage = mujoco.mjtStage.mjSTAGE_ACC if cut == end else 0
+                b.step(ids, nstep=cut - start, stage=stage)
+                start = cut
+                self._apply_due_events(cut)
             if self.filter_time_constant is not None:
-                alpha = 1.0 - math.exp(-n * m.opt.timestep / self.filter_time_constant)
+                alpha = 1.0 - math.exp(-steps * dt / self.filter_time_constant)
                 self._filtered = self._filtered + alpha * (self._raw_measurement()
                                                            - self._filtered)
-            self._apply_due_events(k0 + done)
-        mujoco.mj_forward(m, d)
-        self.time += duration
+        self.step_count = end
+
+    @property
+    def time(self) -> float:
+        """Simulated time of the running simulations [s]."""
+        return self.step_count * self.model.opt.timestep
+
+    def _event_steps(self, start: int, stop: int) -> list[int]:
+        """The physics steps in (start, stop] where a pending event falls, and stop."""
+        dt = self.model.opt.timestep
+        cuts = {round(e.time / dt) for pending in self._pending for e in pending}
+        return sorted({c for c in cuts if start < c < stop} | {stop})
 
     def _apply_due_events(self, step: int) -> None:
-        """Apply the events whose time falls at or before physics step `step`."""
-        while self._pending and round(self._pending[0].time / self.model.opt.timestep) <= step:
-            self._pending.pop(0).apply(self.model, self.data)
+        """Apply the events whose time falls at or before physics step `step`; the changed
+        simulations' derived quantities are recomputed."""
+        dt, changed = self.model.opt.timestep, []
+        for i, pending in enumerate(self._pending):
+            while pending and round(pending[0].time / dt) <= step:
+                pending.pop(0).apply(self.batch, i)
+                changed.append(i)
+        if changed:
+            self.batch.forward(ids=np.array(changed))
 
     def measure(self) -> Vector:
         if self.filter_time_constant is None:
@@ -125,11 +176,9 @@ class MujocoPlant:
         return self._filtered.copy()
 
     def _raw_measurement(self) -> Vector:
-        """The measured sensors now, consistent with qpos (position stage recomputed)."""
-        mujoco.mj_fwdPosition(self.model, self.data)
-        mujoco.mj_sensorPos(self.model, self.data)
-        return self.data.sensordata[self._sensor_index].copy()
+        """The measured joint positions now, (n, ny) (the jointpos sensors' values)."""
+        return self.qpos[:, self._measured]
 
-    def body_poses(self) -> Vector:
-        """Pose of every body: (nbody, 7), position [m] then quaternion (w, x, y, z)."""
-        return np.concatenate([self.data.xpos, self.data.xquat], axis=1)
+    def body_poses(self) -> Vector | None:
+        """Pose of every body: (n, nbody, 7), position [m] then quaternion (w, x, y, z)."""
+        return np.concatenate([self.xpos, self.xquat], axis=2)

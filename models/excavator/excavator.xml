@@ -176,6 +176,7 @@
     <actuatorfrc name="stick_cyl_force" actuator="stick_cyl"/>
     <actuatorfrc name="bucket_cyl_force" actuator="bucket_cyl"/>
     <framepos name="tip_pos" objtype="site" objname="tip"/>
+    <framelinvel name="tip_vel" objtype="site" objname="tip"/>
     <framexaxis name="bucket_xaxis" objtype="body" objname="bucket"/>
   </sensor>
 </mujoco>

@@ -1,0 +1,126 @@
+"""The small-scale Liebherr excavator: boom, stick and bucket cylinders fed by a hydraulic
+truth model, under the joystick layer and per-cylinder DT-TDC (paper §5, Figs. 7–12)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from dtdc_twin import building
+from dtdc_twin.config import ScenarioBase
+from dtdc_twin.errors import ModelError, ScenarioError
+from dtdc_twin.machines.excavator.analysis import METRIC_UNITS, excavator_analysis
+from dtdc_twin.machines.excavator.characteristic import SHIPPED, ValveCharacteristic
+from dtdc_twin.machines.excavator.config import (
+    CylinderTDCConfig,
+    ExcavatorPlantConfig,
+    ExcavatorScenario,
+)
+from dtdc_twin.machines.excavator.controllers import (
+    CylinderTDC,
+    JoystickCascade,
+    ValvePI,
+    VelocityLoop,
+)
+from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
+from dtdc_twin.machines.excavator.joystick import JoystickLayer
+from dtdc_twin.machines.excavator.kinematics import ExcavatorGeometry
+from dtdc_twin.machines.excavator.plant import ExcavatorPlant
+from dtdc_twin.machines.spec import MachineSpec, View
+from dtdc_twin.reference import LinearReference
+from dtdc_twin.simulation import Parts
+
+#: The keys a component's errors are about, by the component's parameter name.
+_KEYS = {"period": "period", "substeps": "plant.hydraulic_substeps", "q0": "plant.q0"}
+
+
+def build_plant(configs: Sequence[ExcavatorPlantConfig], period: float, tau: float | None,
+                sources: Sequence[str]) -> ExcavatorPlant:
+    """The excavator of scenarios' plant sections, one simulation each (also used by
+    `identify`); the sections differ only in payload, q0 and hydraulics."""
+    hydraulics = [hydraulic_params(c, s) for c, s in zip(configs, sources, strict=True)]
+    first = configs[0]
+    force = first.tip_force
+    with building.keyed(sources, _KEYS):
+        plant = ExcavatorPlant(
+            [c.payload_mass for c in configs], [c.q0 for c in configs], period, hydraulics,
+            first.hydraulic_substeps, first.load_time_constant,
+            None if force is None else (force.x, force.z), tau)
+        plant.reset()  # closes the cylinder loops at q0: a pose out of stroke fails here
+    return plant
+
+
+def hydraulic_params(config: ExcavatorPlantConfig, source: str) -> HydraulicParams:
+    """The hydraulic truth parameters of a plant section (its overrides of the defaults)."""
+    known = {f.name for f in dataclasses.fields(HydraulicParams)}
+    for key in config.hydraulics:
+        if key not in known:
+            raise ScenarioError(source, f"plant.hydraulics.{key}", "unknown key in "
+                                f"plant.hydraulics (allowed: {', '.join(sorted(known))})")
+    try:
+        return HydraulicParams(**config.hydraulics)  # type: ignore[arg-type]
+    except (ModelError, TypeError) as exc:
+        raise ScenarioError(source, "plant.hydraulics", str(exc).removeprefix(
+            "hydraulics: ")) from None
+
+
+def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
+    """The excavator of the scenarios' simulations, the first one's two-stage controller
+    and its desired velocity dynamics."""
+    typed = [s for s in scenarios if isinstance(s, ExcavatorScenario)]
+    assert len(typed) == len(scenarios)
+    first, source = typed[0], sources[0]
+    plant = build_plant([s.plant for s in typed], first.period,
+                        first.sensors.lowpass_time_constant, sources)
+    tau = np.atleast_1d(np.asarray(first.reference.time_constant))
+    if np.ptp(tau) > 0:
+        raise ScenarioError(source, "reference.time_constant", "the excavator's bucket and "
+                            "cylinder velocity dynamics share one time constant (allowed: a "
+                            f"scalar), got {tau.tolist()}")
+    reference = building.reference(first, 3, source)
+    return Parts(plant, _controller(first, plant, reference, source), reference)
+
+
+def _controller(scenario: ExcavatorScenario, plant: ExcavatorPlant,
+                reference: LinearReference, source: str) -> JoystickCascade:
+    config = scenario.controller
+    try:
+        characteristic = ValveCharacteristic.load(config.characteristic or str(SHIPPED))
+    except ModelError as exc:
+        raise ScenarioError(source, "controller.characteristic", str(exc)) from None
+    joystick_config = scenario.joystick
+    geometry = ExcavatorGeometry.from_model(plant.model)
+    joystick = JoystickLayer(
+        geometry, geometry.stroke_range,
+        building.per_channel(joystick_config.max_cylinder_speed, 3,
+                             "joystick.max_cylinder_speed", source),
+        sigma_threshold=joystick_config.sigma_threshold,
+        max_damping=joystick_config.max_damping, end_margin=joystick_config.end_margin)
+    loop: VelocityLoop
+    if isinstance(config, CylinderTDCConfig):
+        loop = CylinderTDC(characteristic, reference)
+    else:
+        kp = building.per_channel(config.kp, 3, "controller.kp", source)
+        ki = building.per_channel(config.ki, 3, "controller.ki", source)
+        loop = ValvePI(characteristic if config.feedforward else None, kp, ki,
+                       scenario.period)
+    return JoystickCascade(joystick, loop, scenario.period)
+
+
+VIEWS = (
+    View("Bucket velocity vs joystick", ("tracked", "desired", "input")),
+    View("Cylinder velocity: set point, measured, true",
+         ("controller/setpoint", "controller/velocity", "truth/cylinder_velocity")),
+    View("PWM command and spool", ("control", "truth/spool")),
+    View("Tip path vs commanded", ("path/tip", "path/commanded")),
+    View("Path error", ("path/error",)),
+    View("Flows [L/min]", ("truth/flow",)),
+    View("Pressures [bar]", ("truth/pressure",)),
+    View("External force and δ̂", ("truth/disturbance", "controller/delta_hat")),
+)
+
+SPEC = MachineSpec(kind="excavator", scenario=ExcavatorScenario, build=build,
+                   batch_keys=("plant.payload_mass", "plant.q0", "plant.hydraulics"),
+                   views=VIEWS, metric_units=METRIC_UNITS, analyse=excavator_analysis)

@@ -17,12 +17,13 @@ from dtdc_twin.machines.excavator.characteristic import ValveCharacteristic
 from dtdc_twin.machines.excavator.plant import ExcavatorPlant
 
 
-def identify(make_plant: Callable[[], ExcavatorPlant], period: float, points: int = 41,
+def identify(make_plant: Callable[[int], ExcavatorPlant], period: float, points: int = 41,
              settle: float = 0.3, window: float = 0.1) -> ValveCharacteristic:
-    """Γ_i(u) for u on a uniform grid of `points` over [−1, 1], each cylinder in turn.
+    """Γ_i(u) for u on a uniform grid of `points` over [−1, 1], each cylinder in turn: one
+    simulation of a batch per (cylinder, command), all run at once.
 
     Args:
-      make_plant: builds the twin at the identification pose (payload, hydraulics).
+      make_plant: builds n twins at the identification pose (payload, hydraulics).
       period: control period [s]: the command is held per sample, the strokes sampled.
       points: grid size (odd, so that u = 0 is on it).
       settle: time [s] before the velocity is read.
@@ -30,17 +31,17 @@ def identify(make_plant: Callable[[], ExcavatorPlant], period: float, points: in
     """
     u_grid = np.linspace(-1.0, 1.0, points)
     n_settle, n_window = round(settle / period), max(1, round(window / period))
-    plant = make_plant()
-    v = np.zeros((points, 3))
+    plant = make_plant(3 * points)
+    commands = np.zeros((3 * points, 3))
     for i in range(3):
-        for j, u in enumerate(u_grid):
-            plant.reset()
-            command = np.zeros(3)
-            command[i] = u
-            for _ in range(n_settle):
-                plant.advance(command, period)
-            start = plant.measure()[i]
-            for _ in range(n_window):
-                plant.advance(command, period)
-            v[j, i] = (plant.measure()[i] - start) / (n_window * period)
+        commands[i * points:(i + 1) * points, i] = u_grid
+    active = np.ones(3 * points, dtype=bool)
+    plant.reset()
+    for _ in range(n_settle):
+        plant.advance(commands, active)
+    start = plant.measure()
+    for _ in range(n_window):
+        plant.advance(commands, active)
+    velocity = (plant.measure() - start) / (n_window * period)
+    v = np.stack([velocity[i * points:(i + 1) * points, i] for i in range(3)], axis=1)
     return ValveCharacteristic(u_grid, v)

@@ -53,6 +53,7 @@ RATE_SENSORS = ("boom_rate", "stick_rate", "bucket_rate")
 STROKE_RATE_SENSORS = ("boom_stroke_rate", "stick_stroke_rate", "bucket_stroke_rate")
 FORCE_SENSORS = ("boom_cyl_force", "stick_cyl_force", "bucket_cyl_force")
 TIP_POS_SENSOR = "tip_pos"
+TIP_VEL_SENSOR = "tip_vel"  # world-frame linear velocity of the tip [m/s]
 BUCKET_XAXIS_SENSOR = "bucket_xaxis"
 
 # Keyframe (excavator.xml) and scene elements (scene.xml).

@@ -1,0 +1,33 @@
+"""The paper's first-order example ẋ = cos(x) + u + d(t) (§1–3, Figs. 1–2)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from dtdc_twin import building
+from dtdc_twin.config import ScenarioBase
+from dtdc_twin.machines.first_order.config import FirstOrderScenario
+from dtdc_twin.machines.first_order.plant import DESIGN_MODEL, FirstOrderPlant
+from dtdc_twin.machines.spec import MachineSpec
+from dtdc_twin.simulation import Parts
+
+
+def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
+    """The plant of the scenarios' simulations (each from its own x0) and the first
+    scenario's controller and reference."""
+    typed = [s for s in scenarios if isinstance(s, FirstOrderScenario)]
+    assert len(typed) == len(scenarios)
+    first = typed[0]
+    d = first.plant.disturbance
+    plant = FirstOrderPlant(
+        [s.plant.x0 for s in typed], first.period, disturbance=d,
+        breakpoints=d.breakpoints() if d else (), max_step=first.plant.max_step,
+        filter_time_constant=first.sensors.lowpass_time_constant)
+    reference = building.reference(first, 1, sources[0])
+    controller = building.tdc(first.controller, DESIGN_MODEL, reference, 1, first.period,
+                              sources[0])
+    return Parts(plant, controller, reference)
+
+
+SPEC = MachineSpec(kind="first_order", scenario=FirstOrderScenario, build=build,
+                   batch_keys=("plant.x0",))

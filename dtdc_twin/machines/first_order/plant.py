@@ -9,17 +9,27 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from dtdc_twin.controllers.base import ControlAffineModel
 from dtdc_twin.plant import Vector
 
+
+def _zero_drift(x: Vector) -> Vector:
+    return np.zeros_like(x)
+
+
+def _unit_input(x: Vector) -> Vector:
+    return np.ones((x.shape[0], 1, 1))
+
+
 #: The design model of the paper's example: cos(x) is treated as unknown, f = 0, B = 1.
-DESIGN_MODEL = ControlAffineModel(f=lambda x: np.zeros(1), B=lambda x: np.ones((1, 1)))
+DESIGN_MODEL = ControlAffineModel(f=_zero_drift, B=_unit_input)
 
 
 class FirstOrderPlant:
     """ẋ = cos(x) + u + d(t), with an optional first-order sensor low-pass
-    τ_f ẏ = x − y before sampling.
+    τ_f ẏ = x − y before sampling; n simulations from their own x(0).
 
     Integrated by classical RK4 with steps of at most `max_step`, split at the
     disturbance's breakpoints so that a step in d(t) never falls inside an RK4 step (local
@@ -27,7 +37,8 @@ class FirstOrderPlant:
     0.1 ms solution by < 1e-9, which a test checks).
 
     Args:
-      x0: initial state.
+      x0: initial state per simulation, (n,).
+      period: the control period T [s].
       disturbance: d(t), vectorised callable of time [s]; zero if None.
       breakpoints: times [s] where d(t) jumps.
       max_step: largest RK4 step [s].
@@ -38,11 +49,14 @@ class FirstOrderPlant:
     sensor_names: tuple[str, ...] = ("x",)
     tracked_names: tuple[str, ...] = ("x",)
     truth_groups: Mapping[str, tuple[str, ...]] = MappingProxyType({"disturbance": ("d", "h")})
+    model = None
 
-    def __init__(self, x0: float, disturbance: Callable[[float], Any] | None,
-                 breakpoints: tuple[float, ...], max_step: float,
-                 filter_time_constant: float | None) -> None:
-        self.x0 = x0
+    def __init__(self, x0: ArrayLike, period: float,
+                 disturbance: Callable[[float], Any] | None, breakpoints: tuple[float, ...],
+                 max_step: float, filter_time_constant: float | None) -> None:
+        self.x0 = np.asarray(x0, dtype=float).reshape(-1)
+        self.n = self.x0.size
+        self.period = period
         self.disturbance = disturbance or (lambda t: 0.0)
         self.breakpoints = np.array(sorted(breakpoints), dtype=float)
         self.max_step = max_step
@@ -53,44 +67,48 @@ class FirstOrderPlant:
     def reset(self) -> None:
         self.time = 0.0
         self._piece = (0.0, 0.0)
-        self._state = (self.x0, self.x0)  # (x, filtered sensor output y)
+        self._x, self._y = self.x0.copy(), self.x0.copy()  # state, filtered sensor output
 
-    def _rhs(self, t: float, x: float, y: float, u: float) -> tuple[float, float]:
+    def _rhs(self, t: float, x: NDArray[np.float64], y: NDArray[np.float64],
+             u: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64] | float]:
         d = float(self.disturbance(min(max(t, self._piece[0]), self._piece[1])))
         tau = self.filter_time_constant
-        return math.cos(x) + u + d, 0.0 if tau is None else (x - y) / tau
+        return np.cos(x) + u + d, 0.0 if tau is None else (x - y) / tau
 
-    def advance(self, u: Vector, duration: float) -> None:
-        t0, t1 = self.time, self.time + duration
+    def advance(self, u: Vector, active: NDArray[np.bool_]) -> None:
+        t0, t1 = self.time, self.time + self.period
         inside = self.breakpoints[(self.breakpoints > t0) & (self.breakpoints < t1)]
         edges = [t0, *inside.tolist(), t1]
-        u0 = float(u[0])
-        x, y = self._state
+        u0 = u[:, 0]
+        x, y = self._x, self._y
         for a, b in itertools.pairwise(edges):
             # d(t) is read strictly inside the piece: a step at b belongs to the next one.
             margin = 1e-9 * (b - a)
             self._piece = (a + margin, b - margin)
-            n = max(1, math.ceil((b - a) / self.max_step - 1e-9))
-            h = (b - a) / n
-            for i in range(n):
+            steps = max(1, math.ceil((b - a) / self.max_step - 1e-9))
+            h = (b - a) / steps
+            for i in range(steps):
                 t = a + i * h
                 k1 = self._rhs(t, x, y, u0)
                 k2 = self._rhs(t + h / 2, x + h / 2 * k1[0], y + h / 2 * k1[1], u0)
                 k3 = self._rhs(t + h / 2, x + h / 2 * k2[0], y + h / 2 * k2[1], u0)
                 k4 = self._rhs(t + h, x + h * k3[0], y + h * k3[1], u0)
-                x += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-                y += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        self._state = (x, y)
+                x = x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+                y = y + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        self._x = np.where(active, x, self._x)
+        self._y = np.where(active, y, self._y)
         self.time = t1
 
     def measure(self) -> Vector:
-        x, y = self._state
-        return np.array([y if self.filter_time_constant is not None else x])
+        return (self._y if self.filter_time_constant is not None else self._x)[:, None].copy()
 
     def tracked(self) -> Vector:
-        return np.array([self._state[0]])
+        return self._x[:, None].copy()
 
     def truth(self) -> Vector:
         """d(t) and the lumped unknown h = cos(x) + d(t) that the TDC laws estimate."""
         d = float(self.disturbance(self.time))
-        return np.array([d, math.cos(self._state[0]) + d])
+        return np.stack([np.full(self.n, d), np.cos(self._x) + d], axis=1)
+
+    def body_poses(self) -> Vector | None:
+        return None

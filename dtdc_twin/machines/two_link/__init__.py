@@ -1,0 +1,64 @@
+"""The two-link heavy arm: boom and stick of a 13–14 t excavator (paper §4, Figs. 3–6)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from dtdc_twin import building
+from dtdc_twin.config import ScenarioBase
+from dtdc_twin.controllers.base import Controller
+from dtdc_twin.errors import ScenarioError
+from dtdc_twin.machines.spec import MachineSpec
+from dtdc_twin.machines.two_link.baselines import ComputedTorque, JointPID
+from dtdc_twin.machines.two_link.config import ComputedTorqueConfig, PIDConfig, TwoLinkScenario
+from dtdc_twin.machines.two_link.design import manipulator_design_model
+from dtdc_twin.machines.two_link.plant import TwoLinkArmPlant, home
+from dtdc_twin.machines.two_link.point_mass import PointMassArm
+from dtdc_twin.reference import LinearReference
+from dtdc_twin.simulation import Parts
+
+
+def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
+    """The arm of the scenarios' simulations (payloads, their changes and initial poses
+    per simulation), the first scenario's controller and reference."""
+    typed = [s for s in scenarios if isinstance(s, TwoLinkScenario)]
+    assert len(typed) == len(scenarios)
+    first = typed[0]
+    arm = PointMassArm.from_published()
+    q0 = np.array([s.plant.q0 or home() for s in typed])
+    with building.keyed(sources, {"period": "period"}):
+        plant = TwoLinkArmPlant(
+            [s.plant.payload_mass for s in typed], q0, first.period,
+            arm, first.sensors.lowpass_time_constant,
+            [[(c.time, c.mass) for c in s.plant.payload_changes]
+             for s in typed])
+    lo, hi = plant.model.jnt_range.T
+    for q, source in zip(q0, sources, strict=True):
+        if np.any(q < lo) or np.any(q > hi):
+            raise ScenarioError(source, "plant.q0", f"{q.tolist()} is outside the joint limits "
+                                f"(allowed: q1 in [{lo[0]}, {hi[0]}], q2 in [{lo[1]}, {hi[1]}])")
+    reference = building.reference(first, 2, sources[0])
+    return Parts(plant, _controller(first, arm, plant, reference, sources[0]), reference)
+
+
+def _controller(scenario: TwoLinkScenario, arm: PointMassArm, plant: TwoLinkArmPlant,
+                reference: LinearReference, source: str) -> Controller:
+    config, m = scenario.controller, reference.n_inputs
+    if isinstance(config, PIDConfig):
+        kp, ki, kd = (building.per_channel(g, m, f"controller.{k}", source)
+                      for k, g in (("kp", config.kp), ("ki", config.ki), ("kd", config.kd)))
+        return JointPID(reference, kp, ki, kd, arm if config.gravity_feedforward else None,
+                        plant.u_min, plant.u_max)
+    if isinstance(config, ComputedTorqueConfig):
+        kp, kd = (building.per_channel(g, m, f"controller.{k}", source)
+                  for k, g in (("kp", config.kp), ("kd", config.kd)))
+        return ComputedTorque(reference, arm, kp, kd, plant.u_min, plant.u_max)
+    model = manipulator_design_model(arm, plant.u_min, plant.u_max)
+    return building.tdc(config, model, reference, len(plant.sensor_names), scenario.period,
+                        source)
+
+
+SPEC = MachineSpec(kind="two_link_arm", scenario=TwoLinkScenario, build=build,
+                   batch_keys=("plant.payload_mass", "plant.payload_changes", "plant.q0"))

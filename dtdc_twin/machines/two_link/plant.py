@@ -6,54 +6,19 @@ import functools
 from collections.abc import Mapping, Sequence
 from types import MappingProxyType
 
-import mujoco
 import numpy as np
+from mujoco import batch as mj_batch
+from numpy.typing import ArrayLike
 
-from dtdc_twin.controllers.base import ControlAffineModel
 from dtdc_twin.machines.mujoco_plant import Event, MujocoPlant
 from dtdc_twin.machines.two_link import names
-from dtdc_twin.machines.two_link.model import build_model, set_payload_mass
+from dtdc_twin.machines.two_link.model import build_model
 from dtdc_twin.machines.two_link.point_mass import PointMassArm
 from dtdc_twin.plant import Vector
 
 
-def manipulator_design_model(arm: PointMassArm, u_min: Vector | None = None,
-                             u_max: Vector | None = None) -> ControlAffineModel:
-    """The paper's manipulator form (§4, eqs 10–11) of D(q) q̈ + G(q) = u + η, x = (q, q̇):
-
-        f(x) = [x₂; −D(x₁)⁻¹ G(x₁)],  B(x) = [0; D(x₁)⁻¹],  B⁺ = [0  D(x₁)]
-
-    With these and the Euler reference F = I + T·A, G = T·B_d (eq 12) the general DT-TDC is
-    eqs (13)–(15): u = G + D[φ₂ − δ₂(k−1)]; with `discretization: exact` it is the same law
-    with (F − I)/T in place of A.
-    """
-    cache: dict[bytes, tuple[Vector, Vector, Vector]] = {}
-
-    def at(x: Vector) -> tuple[Vector, Vector, Vector]:
-        """D(q), D(q)⁻¹, G(q) for the latest q: f, B and B⁺ of one sample share them."""
-        key = x[:2].tobytes()
-        if key not in cache:
-            D = arm.mass_matrix(x[:2])
-            (a, b), (_, d) = D
-            cache.clear()
-            cache[key] = (D, np.array([[d, -b], [-b, a]]) / (a * d - b * b), arm.gravity(x[:2]))
-        return cache[key]
-
-    def f(x: Vector) -> Vector:
-        _, D_inv, G = at(x)
-        return np.concatenate([x[2:], -D_inv @ G])
-
-    def B(x: Vector) -> Vector:
-        return np.vstack([np.zeros((2, 2)), at(x)[1]])
-
-    def pinv(x: Vector) -> Vector:
-        return np.hstack([np.zeros((2, 2)), at(x)[0]])
-
-    return ControlAffineModel(f=f, B=B, pinv=pinv, u_min=u_min, u_max=u_max)
-
-
 class TwoLinkArmPlant(MujocoPlant):
-    """Boom and stick with torque motors; only the joint angles are measured.
+    """Boom and stick with torque motors, n simulations; only the joint angles are measured.
 
     Truth groups: ``disturbance``, the lumped unknown in the design model's terms,
     δ₂ = q̈ − D(q)⁻¹(u − G(q)) [rad/s²] (what the DT-TDC's δ̂₂ estimates), with the true
@@ -62,12 +27,13 @@ class TwoLinkArmPlant(MujocoPlant):
     and its mass [kg].
 
     Args:
-      payload_mass: point mass at the stick tip [kg].
-      q0: initial joint angles [rad], (2,), at rest.
+      payload_mass: point mass at the stick tip per simulation [kg], (n,).
+      q0: initial joint angles per simulation [rad], (n, 2), at rest.
       period: control period [s].
       design: the point-mass model, used only for the δ₂ truth channel.
       filter_time_constant: sensor low-pass τ_f [s] or None.
-      payload_changes: (time [s], new mass [kg]) pairs: payload picked up or dropped.
+      payload_changes: per simulation, (time [s], new mass [kg]) pairs: payload picked up or
+        dropped.
     """
 
     input_names: tuple[str, ...] = ("tau1", "tau2")
@@ -80,42 +46,54 @@ class TwoLinkArmPlant(MujocoPlant):
         "payload": ("x", "z", "mass"),
     })
 
-    def __init__(self, payload_mass: float, q0: Sequence[float], period: float,
+    def __init__(self, payload_mass: ArrayLike, q0: ArrayLike, period: float,
                  design: PointMassArm, filter_time_constant: float | None,
-                 payload_changes: Sequence[tuple[float, float]] = ()) -> None:
-        model = build_model(payload_mass)
-        self.q0 = np.asarray(q0, dtype=float)
+                 payload_changes: Sequence[Sequence[tuple[float, float]]] = ()) -> None:
+        self.payload_mass = np.asarray(payload_mass, dtype=float).reshape(-1)
+        n = self.payload_mass.size
+        model = build_model()
+        self.q0 = np.broadcast_to(np.asarray(q0, dtype=float), (n, 2)).copy()
         self.design = design
-        events = [Event(t, functools.partial(_set_payload, mass=mass))
-                  for t, mass in payload_changes]
-        super().__init__(model, period, names.JOINT_POS_SENSORS, filter_time_constant, events)
+        self._payload_body = model.body(names.PAYLOAD_BODY).id
+        events = [[Event(t, functools.partial(self._set_payload, mass=mass))
+                   for t, mass in changes] for changes in payload_changes]
+        super().__init__(model, n, period, names.JOINTS, filter_time_constant, events)
         self._qpos = np.array([model.joint(j).qposadr[0] for j in names.JOINTS])
         self._dof = np.array([model.joint(j).dofadr[0] for j in names.JOINTS])
-        self._payload_body = model.body(names.PAYLOAD_BODY).id
         self._payload_site = model.site(names.PAYLOAD_SITE).id
         self.u_min, self.u_max = model.actuator_ctrlrange.T.copy()
+        self._qacc = self.batch.bind("qacc")
+        self._force = self.batch.bind("actuator_force")
+        self._site_xpos = self.batch.bind("site_xpos")
+        self._mass = self.batch.expand("body_mass")
+
+    def _set_masses(self) -> None:
+        self._mass[:, self._payload_body] = self.payload_mass
+
+    def _set_payload(self, batch: mj_batch.Batch, i: int, mass: float) -> None:
+        """Simulation i's payload becomes `mass` [kg] (a point mass: no inertia to rescale);
+        the mass-derived constants follow, the state is kept."""
+        self._mass[i, self._payload_body] = mass
+        batch.set_const(ids=[i])
 
     def _initial_state(self) -> None:
-        self.data.qpos[self._qpos] = self.q0
+        self.qpos[:, self._qpos] = self.q0
 
     def tracked(self) -> Vector:
-        return self.data.qpos[self._qpos].copy()
+        return self.qpos[:, self._qpos]
 
     def truth(self) -> Vector:
-        d = self.data
-        q = d.qpos[self._qpos]
-        u = d.actuator_force
-        (a, b), (_, c) = self.design.mass_matrix(q)
+        q = self.qpos[:, self._qpos]
+        u = self._force
+        D = self.design.mass_matrix(q)
+        a, b, c = D[:, 0, 0], D[:, 0, 1], D[:, 1, 1]
         rhs = u - self.design.gravity(q)  # D⁻¹ rhs by the 2×2 inverse
-        delta = d.qacc[self._dof] - np.array([c * rhs[0] - b * rhs[1],
-                                              a * rhs[1] - b * rhs[0]]) / (a * c - b * b)
-        x, _, z = d.site_xpos[self._payload_site]
-        return np.concatenate([delta, d.qvel[self._dof], u,
-                               [x, z, self.model.body_mass[self._payload_body]]])
-
-
-def _set_payload(model: mujoco.MjModel, data: mujoco.MjData, mass: float) -> None:
-    set_payload_mass(model, data, mass)
+        det = a * c - b * b
+        delta = self._qacc[:, self._dof] - np.stack(
+            [c * rhs[:, 0] - b * rhs[:, 1], a * rhs[:, 1] - b * rhs[:, 0]], axis=1) / det[:, None]
+        tip = self._site_xpos[:, self._payload_site]
+        return np.concatenate([delta, self.qvel[:, self._dof], u, tip[:, [0, 2]],
+                               self._mass[:, [self._payload_body]]], axis=1)
 
 
 def home() -> tuple[float, float]:

@@ -1,0 +1,210 @@
+"""The typed, frozen parts of a scenario that every machine shares.
+
+A machine's scenario type (``dtdc_twin/machines/<machine>/config.py``) subclasses
+`ScenarioBase` and fixes the types of ``plant``, ``controller`` and ``reference``, so that a
+combination the machine cannot run (a joystick on the arm, a PID on the excavator) cannot be
+written: it fails validation with the key and the allowed kinds. Times in seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
+
+from dtdc_twin.signals import Signal
+
+PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+FloatOrList = float | tuple[float, ...]
+
+#: Most control samples a run may have (its buffers are held in memory).
+MAX_SAMPLES = 10_000_000
+
+
+class Strict(BaseModel):
+    """Base of every scenario section: unknown keys are errors, values frozen, finite."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class KeyedError(ValueError):
+    """A cross-field error raised inside validation, with the key path it is about."""
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(message)
+        self.key = key
+
+
+def all_positive(v: FloatOrList) -> FloatOrList:
+    """Validator: a positive finite number or a non-empty tuple of them."""
+    values = v if isinstance(v, tuple) else (v,)
+    if not values or any(not (x > 0 and math.isfinite(x)) for x in values):
+        raise ValueError(f"must be positive and finite, got {v}")
+    return v
+
+
+# --- the shared control laws ---------------------------------------------------------------
+
+
+class DiscreteTDCConfig(Strict):
+    """The paper's DT-TDC, eqs (2)–(6); `gain` is K: a scalar (K = k·I) or an n×n matrix."""
+
+    kind: Literal["dt_tdc"]
+    gain: float | tuple[tuple[float, ...], ...] = 0.0
+
+
+class ContinuousTDCConfig(Strict):
+    """Youcef-Toumi & Ito's TDC with delay L [s], run at the (fine) scenario period."""
+
+    kind: Literal["continuous_tdc"]
+    delay: PositiveFloat
+
+
+class NaiveTDCConfig(Strict):
+    """The continuous law discretized with T = L and a delayed backward difference."""
+
+    kind: Literal["naive_tdc"]
+
+
+# --- reference, sensors, metrics, uncertainty -----------------------------------------------
+
+
+class FirstOrderReferenceConfig(Strict):
+    """ẋ_d = (r − x_d)/τ per channel; τ [s]."""
+
+    kind: Literal["first_order"]
+    time_constant: FloatOrList = 1.0
+    discretization: Literal["exact", "euler"] = "exact"
+
+    @field_validator("time_constant")
+    @classmethod
+    def _positive(cls, v: FloatOrList) -> FloatOrList:
+        return all_positive(v)
+
+
+class SecondOrderReferenceConfig(Strict):
+    """q̈_d = ωₙ²(r − q_d) − 2ζωₙ q̇_d per channel; ωₙ [rad/s], ζ [-]."""
+
+    kind: Literal["second_order"]
+    natural_frequency: FloatOrList
+    damping: FloatOrList
+    discretization: Literal["exact", "euler"] = "euler"
+
+    @field_validator("natural_frequency", "damping")
+    @classmethod
+    def _positive(cls, v: FloatOrList) -> FloatOrList:
+        return all_positive(v)
+
+
+class SensorConfig(Strict):
+    """What the controller's measurement goes through, in order: an analog first-order
+    low-pass before sampling (time constant [s], none if null), additive Gaussian noise
+    (standard deviation, sensor units), then quantization (step, sensor units; 0 = none)."""
+
+    lowpass_time_constant: PositiveFloat | None = None
+    noise_std: NonNegativeFloat = 0.0
+    quantization: NonNegativeFloat = 0.0
+
+
+class MetricsConfig(Strict):
+    """How a run is judged.
+
+    transient: the errors "after the transient" are taken for t ≥ transient [s].
+    tolerance: the run has `converged` if |e| ≤ tolerance over the final window.
+    final_window: length [s] of the final window.
+    max_abs_error: the run `diverged` once |e| exceeds it (or the state is not finite).
+    """
+
+    transient: NonNegativeFloat = 0.0
+    tolerance: PositiveFloat = 1e-2
+    final_window: PositiveFloat = 0.5
+    max_abs_error: PositiveFloat = 10.0
+
+
+class UniformUncertainty(Strict):
+    """The scenario key `key` drawn uniformly from [low, high] per Monte-Carlo sample."""
+
+    key: str = Field(min_length=1)
+    kind: Literal["uniform"]
+    low: float
+    high: float
+
+    @model_validator(mode="after")
+    def _ordered(self) -> UniformUncertainty:
+        if self.high < self.low:
+            raise ValueError(f"high ({self.high}) must not be below low ({self.low})")
+        return self
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return float(rng.uniform(self.low, self.high))
+
+
+class NormalUncertainty(Strict):
+    """The scenario key `key` drawn from N(mean, std²) per Monte-Carlo sample."""
+
+    key: str = Field(min_length=1)
+    kind: Literal["normal"]
+    mean: float
+    std: NonNegativeFloat
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return float(rng.normal(self.mean, self.std))
+
+
+Uncertainty = Annotated[UniformUncertainty | NormalUncertainty, Field(discriminator="kind")]
+
+
+# --- the scenario ----------------------------------------------------------------------------
+
+
+class ScenarioBase(Strict):
+    """A complete, validated run description; times in seconds.
+
+    Subclasses (one per machine) declare ``plant``, ``controller``, ``reference`` and any
+    machine section (the excavator's ``joystick``) with their machine's types.
+    """
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    plant: Any
+    controller: Any
+    reference: Any
+    inputs: dict[str, Signal] = Field(min_length=1)
+    period: PositiveFloat
+    duration: PositiveFloat
+    sensors: SensorConfig = SensorConfig()
+    metrics: MetricsConfig = MetricsConfig()
+    uncertainty: tuple[Uncertainty, ...] = ()
+    seed: int = Field(0, ge=0)
+    _overrides: dict[str, str] = PrivateAttr(default_factory=dict)  # key → "key=value"
+
+    @model_validator(mode="after")
+    def _times(self) -> ScenarioBase:
+        if self.duration < self.period:
+            raise KeyedError("duration", f"must be at least one period ({self.period} s)")
+        if self.metrics.final_window > self.duration:
+            raise KeyedError("metrics.final_window",
+                             f"must not exceed duration ({self.duration} s)")
+        if self.duration / self.period > MAX_SAMPLES:
+            raise KeyedError("duration", f"gives {self.duration / self.period:.3g} samples "
+                             f"of period {self.period} s (allowed: at most {MAX_SAMPLES:,})")
+        return self
+
+    def origin(self, key: str, source: str) -> str:
+        """Where the value at `key` came from: the ``--set`` override that set it, or
+        `source` (the file), for errors found after validation."""
+        return origin(self._overrides, key, source)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of control samples N: t_k = k·T for k = 0 … N−1, plus the final state."""
+        return math.floor(self.duration / self.period + 1e-9)
+
+
+def origin(overridden: dict[str, str], key: str, source: str) -> str:
+    """``--set ITEM`` if `key` lies under an overridden key, else `source`."""
+    return next((f"--set {o}" for k, o in overridden.items()
+                 if key == k or key.startswith(k + ".")), source)

@@ -1,0 +1,101 @@
+"""Pydantic's validation errors as one line: the user's key path and what is allowed."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from types import UnionType
+from typing import Annotated, Any, Union, get_args, get_origin
+
+from pydantic import BaseModel
+
+from dtdc_twin.config import KeyedError
+
+
+def describe(error: Mapping[str, Any], raw: Any, root: type[BaseModel]) -> tuple[str, str]:
+    """(key path, message) for one pydantic error of validating `raw` as `root`, allowed
+    values spelt out."""
+    kind, ctx, value = error["type"], error.get("ctx") or {}, error.get("input")
+    if kind == "value_error" and isinstance(ctx.get("error"), KeyedError):
+        return ctx["error"].key, str(ctx["error"])
+    loc = list(error["loc"])
+    path, holder = _locate(loc[:-1] if kind == "missing" else loc, raw, root)
+    if kind == "missing":
+        path.append(str(loc[-1]))
+    key = ".".join(path)
+    if kind == "extra_forbidden":
+        allowed = names(holder.model_fields) if holder else "none"
+        where = f" in {'.'.join(path[:-1])}" if len(path) > 1 else ""
+        return key, f"unknown key{where} (allowed: {allowed})"
+    if kind == "missing":
+        return key, "required key is missing"
+    if kind == "union_tag_invalid":
+        allowed = str(ctx.get("expected_tags", "")).replace("'", "")
+        return f"{key}.kind" if key else "kind", (
+            f"unknown kind {ctx.get('tag')!r} (allowed: {allowed})")
+    if kind == "union_tag_not_found":
+        return key, "needs a 'kind' key"
+    if kind == "literal_error" and path and path[-1] == "kind":  # a section of one kind
+        allowed = str(ctx.get("expected", "")).replace("'", "")
+        return key, f"unknown kind {value!r} (allowed: {allowed})"
+    message = str(error["msg"]).removeprefix("Value error, ").replace("Input should be", "must be")
+    if kind.endswith(("_type", "_parsing")):
+        message = f"{message}, got {value!r}"
+    return key, message
+
+
+def _locate(loc: Sequence[Any], raw: Any, root: type[BaseModel]
+            ) -> tuple[list[str], type[BaseModel] | None]:
+    """Follow pydantic's `loc` through the raw data: the user's key path (union-member
+    labels dropped) and the model class holding the last key."""
+    path: list[str] = []
+    node: Any = raw
+    annotation: Any = root
+    holder: type[BaseModel] | None = None
+    for part in loc:
+        if isinstance(node, dict) and part in node:
+            model = _model_of(annotation, node)
+            holder = model
+            if model is not None:
+                field = next((f for n, f in model.model_fields.items()
+                              if (f.alias or n) == part), None)
+                annotation = field.annotation if field else Any
+            else:
+                annotation = _mapping_value(annotation)
+            path.append(str(part))
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and part < len(node):
+            path.append(str(part))
+            node, annotation = node[part], Any
+    return path, holder
+
+
+def _members(annotation: Any) -> list[Any]:
+    """The alternatives of a (possibly Annotated, Optional) union annotation."""
+    if get_origin(annotation) is Annotated:
+        return _members(get_args(annotation)[0])
+    if get_origin(annotation) in (Union, UnionType):
+        return [m for a in get_args(annotation) for m in _members(a)]
+    return [annotation]
+
+
+def _model_of(annotation: Any, node: Mapping[str, Any]) -> type[BaseModel] | None:
+    """The model class among `annotation`'s alternatives that validates `node`."""
+    models = [m for m in _members(annotation) if isinstance(m, type) and issubclass(m, BaseModel)]
+    if len(models) == 1:
+        return models[0]
+    for model in models:
+        tag = model.model_fields.get("kind")
+        if tag is not None and node.get("kind") in get_args(tag.annotation):
+            return model
+    return None
+
+
+def _mapping_value(annotation: Any) -> Any:
+    for member in _members(annotation):
+        if get_origin(member) is dict:
+            return get_args(member)[1]
+    return Any
+
+
+def names(fields: Mapping[str, Any]) -> str:
+    return ", ".join(f.alias or name for name, f in fields.items())

@@ -1,0 +1,76 @@
+"""Scenario types of the two-link heavy arm (paper §4)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field, model_validator
+
+from dtdc_twin.config import (
+    DiscreteTDCConfig,
+    FloatOrList,
+    KeyedError,
+    NonNegativeFloat,
+    ScenarioBase,
+    SecondOrderReferenceConfig,
+    Strict,
+)
+
+PayloadMass = Annotated[float, Field(ge=0.0, le=5000.0)]
+
+
+class PayloadChange(Strict):
+    """At `time` [s] the payload becomes `mass` [kg] (picked up or dropped)."""
+
+    time: NonNegativeFloat
+    mass: PayloadMass
+
+
+class TwoLinkPlantConfig(Strict):
+    """The two-link heavy arm in MuJoCo (`models/two_link_arm`): payload [kg] at the stick
+    tip, its changes during the run, initial joint angles [rad] (None: the `home` keyframe)."""
+
+    kind: Literal["two_link_arm"]
+    payload_mass: PayloadMass = 0.0
+    payload_changes: tuple[PayloadChange, ...] = ()
+    q0: tuple[float, float] | None = None
+
+
+class PIDConfig(Strict):
+    """Discrete PID per joint on e = q_d − q, gravity feed-forward from the point-mass model.
+
+    kp [N·m/rad], ki [N·m/(rad·s)], kd [N·m·s/rad], scalar or per joint."""
+
+    kind: Literal["pid"]
+    kp: FloatOrList
+    ki: FloatOrList = 0.0
+    kd: FloatOrList = 0.0
+    gravity_feedforward: bool = True
+
+
+class ComputedTorqueConfig(Strict):
+    """Computed torque with the point-mass model, no δ estimate. kp [1/s²], kd [1/s]."""
+
+    kind: Literal["computed_torque"]
+    kp: FloatOrList
+    kd: FloatOrList
+
+
+TwoLinkController = Annotated[DiscreteTDCConfig | PIDConfig | ComputedTorqueConfig,
+                              Field(discriminator="kind")]
+
+
+class TwoLinkScenario(ScenarioBase):
+    """A scenario of the heavy arm: joint-angle steps under a second-order reference."""
+
+    plant: TwoLinkPlantConfig
+    controller: TwoLinkController
+    reference: SecondOrderReferenceConfig
+
+    @model_validator(mode="after")
+    def _changes_inside_the_run(self) -> TwoLinkScenario:
+        for i, change in enumerate(self.plant.payload_changes):
+            if change.time > self.duration:
+                raise KeyedError(f"plant.payload_changes.{i}.time", f"{change.time} s is "
+                                 f"after the end of the run (duration {self.duration} s)")
+        return self

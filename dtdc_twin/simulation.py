@@ -1,0 +1,296 @@
+"""The one stepping core: sample the sensors → control → hold → advance, for n simulations.
+
+`Simulation` is what a batch of runs is made of, independent of any scenario file (build it
+from scenarios with `dtdc_twin.assemble.assemble`). `Stepper` steps its plant and sensors
+sample by sample and keeps the logs; `run_batch` closes the loop with the simulation's
+controller, and the dm_env and Gymnasium interfaces step the same `Stepper` with the agent's
+actions. Simulation i of a batch gives the same trajectory as it does alone, bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dtdc_twin.controllers.base import Controller
+from dtdc_twin.errors import DtdcError
+from dtdc_twin.plant import Plant, Vector
+from dtdc_twin.reference import LinearReference
+from dtdc_twin.sensors import SampledSensors
+from dtdc_twin.trajectory import Analysis, Series, Trajectory
+
+
+@dataclass(frozen=True)
+class Parts:
+    """What a machine builds for a batch: the plant (n simulations), the controller and the
+    reference (the desired dynamics at the control period, also used for the metrics)."""
+
+    plant: Plant
+    controller: Controller
+    reference: LinearReference
+
+
+@dataclass(frozen=True)
+class Judge:
+    """How runs end and are judged: ``diverged`` once any |e| > `max_abs_error` (or e or u is
+    not finite), ``converged`` if |e| ≤ `tolerance` over the last `final_window` [s]."""
+
+    max_abs_error: float
+    tolerance: float
+    final_window: float
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """A batch of n runs of one machine, sample k at t_k = k·T, k = 0 … N.
+
+    Attributes:
+      plant: the n simulations' truth.
+      controller: the control law (the same for all n), stepped at the period.
+      reference: the desired dynamics at the period.
+      inputs: the reference input r(t_k), (n, N + 1, m).
+      period: T [s]; plant, controller and reference must all have it.
+      sensors: the sampling noise and quantization of each simulation.
+      judge: the stop rule and the convergence test.
+      analyse: the machine's own metrics of a finished run, or None.
+    """
+
+    plant: Plant
+    controller: Controller
+    reference: LinearReference
+    inputs: Vector
+    period: float
+    sensors: SampledSensors
+    judge: Judge
+    analyse: Analysis | None = None
+
+    def __post_init__(self) -> None:
+        periods = {"plant": self.plant.period, "controller": self.controller.period,
+                   "reference": self.reference.period}
+        wrong = {k: v for k, v in periods.items() if abs(v - self.period) > 1e-12 * self.period}
+        if wrong:
+            raise DtdcError("the parts of a simulation disagree on the control period: "
+                            f"{self.period} s, but " + ", ".join(
+                                f"{k} {v} s" for k, v in wrong.items()))
+        n, m = self.plant.n, len(self.plant.tracked_names)
+        if self.inputs.ndim != 3 or self.inputs.shape[0] != n or self.inputs.shape[2] != m:
+            raise DtdcError(f"inputs must be (n={n}, N+1, m={m}), got {self.inputs.shape}")
+
+    @property
+    def n(self) -> int:
+        """Number of simulations."""
+        return self.plant.n
+
+    @property
+    def n_samples(self) -> int:
+        """N: the last sample index."""
+        return self.inputs.shape[1] - 1
+
+    @property
+    def times(self) -> Vector:
+        """t_k = k·T for k = 0 … N [s], (N + 1,)."""
+        return np.arange(self.n_samples + 1, dtype=float) * self.period
+
+
+class Stepper:
+    """Steps a simulation's plant and sensors sample by sample and logs every sample.
+
+    At each t_k: `observe` samples the sensors and the truth, records them, and stops a
+    simulation as ``diverged`` when its tracking error is beyond the bound or not finite;
+    `record` logs u(k) (and the controller's diagnostics) and stops a simulation whose u is
+    not finite; `advance` holds u(k) over one period on the simulations still running. A
+    stopped simulation keeps its data and is not advanced any more; the others go on.
+
+    Args:
+      simulation: what to step.
+      poses: also log every body's pose (for the recordings' 3D scene; memory-hungry).
+    """
+
+    def __init__(self, simulation: Simulation, poses: bool = False) -> None:
+        self.simulation = simulation
+        self.poses = poses
+
+    def reset(self) -> Vector:
+        """Everything back to t = 0; returns the first measurement y(0), (n, ny)."""
+        sim, plant = self.simulation, self.simulation.plant
+        n, size = sim.n, sim.n_samples + 1
+        plant.reset()
+        sim.sensors.reset()
+        x_d0 = np.zeros((n, sim.reference.n_states))
+        x_d0[:, : len(plant.tracked_names)] = plant.tracked()
+        self.desired = _output(sim.reference, sim.reference.simulate(sim.inputs, x_d0))
+        self.k = 0
+        self.active = np.ones(n, dtype=bool)
+        self.last = np.full(n, sim.n_samples)
+        self.reason = [""] * n
+        self.logs: dict[str, Vector] = {}
+        self.diagnostics: dict[str, Vector] = {}
+        self._size = size
+        self._pose_log: Vector | None = None
+        self._u = np.zeros((n, len(plant.input_names)))
+        self.wall_time = 0.0
+        return self.observe()
+
+    @property
+    def done(self) -> bool:
+        """The last sample is reached, or no simulation is running any more."""
+        return self.k >= self.simulation.n_samples or not self.active.any()
+
+    @property
+    def reference_input(self) -> Vector:
+        """r(t_k), (n, m)."""
+        return self.simulation.inputs[:, self.k]
+
+    def observe(self) -> Vector:
+        """Sample the sensors and the truth at t_k; returns y(k), (n, ny)."""
+        sim, plant, k = self.simulation, self.simulation.plant, self.k
+        y = sim.sensors.sample(plant.measure())
+        tracked = plant.tracked()
+        self._log(self.logs, "measured", y)
+        self._log(self.logs, "tracked", tracked)
+        self._log(self.logs, "truth", plant.truth())
+        if self.poses:
+            poses = plant.body_poses()
+            if poses is not None:
+                if self._pose_log is None:
+                    self._pose_log = np.full((sim.n, self._size, *poses.shape[1:]), np.nan)
+                self._pose_log[:, k] = poses
+        self.error = tracked - self.desired[:, k]
+        beyond = self.active & ~np.all(np.abs(self.error) <= sim.judge.max_abs_error, axis=1)
+        self._stop(beyond, "the tracking error left the bound max_abs_error "
+                   f"= {sim.judge.max_abs_error:g} or is not finite")
+        return y
+
+    def record(self, u: Vector, diagnostics: Mapping[str, Vector] | None = None) -> None:
+        """Record u(k), (n, p), and the controller's diagnostics at t_k; a simulation whose
+        u is not finite stops there."""
+        u = np.asarray(u, dtype=float)
+        plant = self.simulation.plant
+        if u.shape != (self.simulation.n, len(plant.input_names)):
+            raise DtdcError(f"the control must be (n={self.simulation.n}, "
+                            f"p={len(plant.input_names)}), got {u.shape}")
+        self._u = u
+        self._log(self.logs, "control", u)
+        for name, value in (diagnostics or {}).items():
+            self._log(self.diagnostics, name, value)
+        self._stop(self.active & ~np.all(np.isfinite(u), axis=1), "the control is not finite")
+
+    def advance(self) -> Vector:
+        """Hold the recorded u(k) over [t_k, t_k+1) on the running simulations and observe
+        y(k + 1), (n, ny)."""
+        self.simulation.plant.advance(np.where(self.active[:, None], self._u, 0.0),
+                                      self.active)
+        self.k += 1
+        return self.observe()
+
+    def _stop(self, which: NDArray[np.bool_], reason: str) -> None:
+        for i in np.flatnonzero(which):
+            self.active[i] = False
+            self.last[i] = self.k
+            self.reason[i] = reason
+
+    def _log(self, into: dict[str, Vector], name: str, value: Vector) -> None:
+        log = into.get(name)
+        if log is None:
+            log = into[name] = np.full((self.simulation.n, self._size, value.shape[1]), np.nan)
+        log[:, self.k] = value
+
+    def trajectories(self) -> list[Trajectory]:
+        """The run of each simulation up to its last sample, judged and analysed."""
+        sim, plant = self.simulation, self.simulation.plant
+        t = sim.times
+        names = {"measured": plant.sensor_names, "tracked": plant.tracked_names,
+                 "control": plant.input_names}
+        channels = sim.controller.channels
+        out = []
+        for i in range(sim.n):
+            rows = slice(0, self.last[i] + 1)
+            series = {name: Series(tuple(names[name]), self.logs[name][i, rows])
+                      for name in names if name in self.logs}
+            column = 0
+            for group, group_channels in plant.truth_groups.items():
+                columns = slice(column, column + len(group_channels))
+                series[f"truth/{group}"] = Series(group_channels,
+                                                  self.logs["truth"][i, rows, columns])
+                column += len(group_channels)
+            tracked = tuple(plant.tracked_names)
+            series["input"] = Series(tracked, sim.inputs[i, rows])
+            series["desired"] = Series(tracked, self.desired[i, rows])
+            series["error"] = Series(tracked, series["tracked"].values - self.desired[i, rows])
+            for name, values in self.diagnostics.items():
+                named = channels.get(name) or _state_names(tracked, values.shape[2])
+                series[f"controller/{name}"] = Series(tuple(named), values[i, rows])
+            stopped = bool(self.reason[i])
+            trajectory = Trajectory(
+                t=t[rows], series=series, status="diverged" if stopped else "completed",
+                diverged_at=float(t[self.last[i]]) if stopped else None,
+                wall_time=self.wall_time / sim.n, reason=self.reason[i],
+                body_poses=None if self._pose_log is None else self._pose_log[i, rows])
+            out.append(_judged(trajectory, sim))
+        return out
+
+
+def _judged(trajectory: Trajectory, sim: Simulation) -> Trajectory:
+    """The trajectory with the machine's metrics and, if it holds, ``converged``."""
+    if sim.analyse is not None:
+        metrics, derived = sim.analyse(trajectory, sim.reference)
+        trajectory = dataclasses.replace(trajectory, metrics=metrics,
+                                         series={**trajectory.series, **derived})
+    if trajectory.diverged_at is None and final_error(trajectory, sim.judge.final_window) \
+            <= sim.judge.tolerance:
+        trajectory = dataclasses.replace(trajectory, status="converged")
+    return trajectory
+
+
+def final_error(trajectory: Trajectory, final_window: float) -> float:
+    """max |e| over t ≥ t_end − final_window."""
+    t, e = trajectory.t, trajectory["error"]
+    return float(np.max(np.abs(e[t >= t[-1] - final_window + 1e-12])))
+
+
+def run_batch(simulation: Simulation, poses: bool = False) -> list[Trajectory]:
+    """Close the loop with the simulation's controller; one trajectory per simulation.
+
+    The controller's wall time is included in each trajectory's `wall_time` (the batch's
+    loop time divided by n). `poses`: log the body poses (for 3D recordings).
+    """
+    controller = simulation.controller
+    stepper = Stepper(simulation, poses)
+    start = time.perf_counter()
+    controller.reset(simulation.n)
+    y = stepper.reset()
+    while True:
+        u = controller.step(y, stepper.reference_input)
+        stepper.record(u, controller.diagnostics)
+        if stepper.done:
+            break
+        y = stepper.advance()
+    stepper.wall_time = time.perf_counter() - start
+    return stepper.trajectories()
+
+
+def run(simulation: Simulation, poses: bool = False) -> Trajectory:
+    """The trajectory of a simulation of one run (a batch of one)."""
+    if simulation.n != 1:
+        raise DtdcError(f"run takes a simulation of one run, got {simulation.n}: use "
+                        "run_batch")
+    return run_batch(simulation, poses)[0]
+
+
+def _output(reference: LinearReference, states: Vector) -> Vector:
+    """The tracked outputs C x_d of reference states (n, N + 1, ns): (n, N + 1, m)."""
+    return np.matmul(reference.C, states[..., None])[..., 0]
+
+
+def _state_names(tracked: tuple[str, ...], n: int) -> tuple[str, ...]:
+    """Names of a reference-model state of size n: the tracked quantities, then their rates."""
+    if n == len(tracked):
+        return tracked
+    if n == 2 * len(tracked):
+        return (*tracked, *(f"{name}_dot" for name in tracked))
+    return tuple(f"x{i}" for i in range(n))
