@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import mujoco
 import numpy as np
@@ -132,16 +133,16 @@ def test_design_model_matches_mujoco_point_masses() -> None:
     model = point_mass_mjcf_model(arm)
     data = mujoco.MjData(model)
     rng = np.random.default_rng(1)
+    q = rng.uniform(-math.pi, math.pi, size=(50, 2))
+    D, G = arm.mass_matrix(q), arm.gravity(q)  # one batch of 50 configurations
+    assert D.shape == (50, 2, 2) and G.shape == (50, 2)
     mass = np.empty((2, 2))
-    for _ in range(50):
-        q = rng.uniform(-math.pi, math.pi, size=2)
-        data.qpos[:] = q
+    for q_i, d_q, g_q in zip(q, D, G, strict=True):
+        data.qpos[:] = q_i
         data.qvel[:] = 0.0
         mujoco.mj_forward(model, data)
         mujoco.mj_fullM(model, data, mass)
-        d_q = arm.mass_matrix(q)
         np.testing.assert_allclose(d_q, mass, rtol=1e-9, atol=1e-9 * np.abs(mass).max())
-        g_q = arm.gravity(q)
         np.testing.assert_allclose(g_q, data.qfrc_bias, rtol=1e-9, atol=1e-9 * np.abs(g_q).max())
         np.testing.assert_array_equal(d_q, d_q.T)
         assert np.all(np.linalg.eigvalsh(d_q) > 0.0)
@@ -156,7 +157,7 @@ def test_design_gravity_is_exact_for_the_arm_without_payload() -> None:
     for _ in range(20):
         data.qpos[:] = _random_q(model, rng)
         mujoco.mj_forward(model, data)
-        np.testing.assert_allclose(arm.gravity(data.qpos), data.qfrc_bias, rtol=1e-9)
+        np.testing.assert_allclose(arm.gravity(data.qpos[None])[0], data.qfrc_bias, rtol=1e-9)
 
 
 def test_published_numbers_match_the_xml() -> None:
@@ -226,9 +227,10 @@ def test_design_model_validation(field: str, value: object, message: str) -> Non
         PointMassArm(**params)  # type: ignore[arg-type]
 
 
-def test_design_model_rejects_wrong_shape() -> None:
-    with pytest.raises(ValueError, match=r"q must have shape \(2,\), got \(3,\)"):
-        PointMassArm.from_published().mass_matrix(np.zeros(3))
+@pytest.mark.parametrize("shape", [(2,), (3,), (4, 3)])
+def test_design_model_rejects_wrong_shape(shape: tuple[int, ...]) -> None:
+    with pytest.raises(ValueError, match=re.escape(f"q must have shape (n, 2), got {shape}")):
+        PointMassArm.from_published().mass_matrix(np.zeros(shape))
 
 
 def test_home_under_gravity_with_zero_control() -> None:

@@ -30,9 +30,10 @@ class DiscreteTDC:
     T·BB⁺(δ(k) − δ(k−1)). At the first sample δ(−1) = 0 and x_d(0) = x(0) (assumed).
 
     Steps n simulations at once (rows of x, r, u); they share K, F, G and the model. The
-    bracket of eq 6 and the next x_d come from one product per row,
+    bracket of eq 6 over T and the next x_d come from one product per row,
 
-        [K e + (F − I) x + G r;  F x_d + G r] = [[F − I + K, −K, G], [0, F, G]] [x; x_d; r].
+        [(K e + (F − I) x + G r)/T;  F x_d + G r]
+            = [[(F − I + K)/T, −K/T, G/T], [0, F, G]] [x; x_d; r].
 
     Args:
       model: the a-priori design model (f, B, optional closed-form B⁺ and input bounds).
@@ -52,8 +53,8 @@ class DiscreteTDC:
         self.gain: Matrix = np.zeros((nx, nx)) if gain is None else np.asarray(gain, float)
         if self.gain.shape != (nx, nx):
             raise ValueError(f"gain must be ({nx}, {nx}), got {self.gain.shape}")
-        F, G, K = reference.F, reference.G, self.gain
-        self._law = np.block([[F - np.eye(nx) + K, -K, G],
+        F, G, K, T = reference.F, reference.G, self.gain, self.period
+        self._law = np.block([[(F - np.eye(nx) + K) / T, -K / T, G / T],
                               [np.zeros((nx, nx)), F, G]])
         self._law.setflags(write=False)
         self.reset(1)
@@ -78,7 +79,7 @@ class DiscreteTDC:
             self._delta = (x - self._x_prev) / T - self._drift_prev
         f, B = self.model.f(x), self.model.B(x)
         w = rows_times(self._law, np.concatenate([x, self._x_d, r], axis=1))
-        rho = w[:, :nx] / T - f - self._delta
+        rho = w[:, :nx] - f - self._delta
         u = self.model.solve(x, B, rho)
         self._x_prev = x.copy()
         self._drift_prev = f + rows_times(B, u)

@@ -9,47 +9,11 @@ from types import MappingProxyType
 import mujoco
 import numpy as np
 
-from dtdc_twin.controllers.base import ControlAffineModel
 from dtdc_twin.machines.mujoco_plant import Event, MujocoPlant
 from dtdc_twin.machines.two_link import names
 from dtdc_twin.machines.two_link.model import build_model, set_payload_mass
 from dtdc_twin.machines.two_link.point_mass import PointMassArm
 from dtdc_twin.plant import Vector
-
-
-def manipulator_design_model(arm: PointMassArm, u_min: Vector | None = None,
-                             u_max: Vector | None = None) -> ControlAffineModel:
-    """The paper's manipulator form (§4, eqs 10–11) of D(q) q̈ + G(q) = u + η, x = (q, q̇):
-
-        f(x) = [x₂; −D(x₁)⁻¹ G(x₁)],  B(x) = [0; D(x₁)⁻¹],  B⁺ = [0  D(x₁)]
-
-    With these and the Euler reference F = I + T·A, G = T·B_d (eq 12) the general DT-TDC is
-    eqs (13)–(15): u = G + D[φ₂ − δ₂(k−1)]; with `discretization: exact` it is the same law
-    with (F − I)/T in place of A.
-    """
-    cache: dict[bytes, tuple[Vector, Vector, Vector]] = {}
-
-    def at(x: Vector) -> tuple[Vector, Vector, Vector]:
-        """D(q), D(q)⁻¹, G(q) for the latest q: f, B and B⁺ of one sample share them."""
-        key = x[:2].tobytes()
-        if key not in cache:
-            D = arm.mass_matrix(x[:2])
-            (a, b), (_, d) = D
-            cache.clear()
-            cache[key] = (D, np.array([[d, -b], [-b, a]]) / (a * d - b * b), arm.gravity(x[:2]))
-        return cache[key]
-
-    def f(x: Vector) -> Vector:
-        _, D_inv, G = at(x)
-        return np.concatenate([x[2:], -D_inv @ G])
-
-    def B(x: Vector) -> Vector:
-        return np.vstack([np.zeros((2, 2)), at(x)[1]])
-
-    def pinv(x: Vector) -> Vector:
-        return np.hstack([np.zeros((2, 2)), at(x)[0]])
-
-    return ControlAffineModel(f=f, B=B, pinv=pinv, u_min=u_min, u_max=u_max)
 
 
 class TwoLinkArmPlant(MujocoPlant):

@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from dtdc_twin.controllers.base import rows_times
 from dtdc_twin.machines.two_link import names
 
 GRAVITY = 9.81
@@ -122,26 +123,49 @@ class PointMassArm:
         return cls(m1=BOOM_MASS, m2=m2, c1=BOOM_COM, c2=c2, l1=BOOM_LENGTH)
 
     @functools.cached_property
-    def _polar(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        """(r, φ) of c1 and of c2: computed once, used at every sample."""
-        return _polar(self.c1), _polar(self.c2)
+    def _coefficients(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(P (6, 2), φ (6,), M (11, 6)), computed once: the cosines c = cos(P q + φ),
+
+            c = [cos(q1 + φ1), cos q1, cos(q2 + φ2), cos(q1 + q2 + φ2), cos 2(q2 + φ2), 1],
+
+        and `terms` = M c, every entry of which is linear in c (det D by
+        sin²(q2 + φ2) = [1 − cos 2(q2 + φ2)]/2).
+        """
+        (r1, phi1), (r2, phi2) = _polar(self.c1), _polar(self.c2)
+        m1, m2, l1, g = self.m1, self.m2, self.l1, self.g
+        P = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.0, 2.0], [0.0, 0.0]])
+        phase = np.array([phi1, 0.0, phi2, phi2, 2.0 * phi2, 0.0])
+        d11 = [0.0, 0.0, 2.0 * m2 * l1 * r2, 0.0, 0.0, m1 * r1**2 + m2 * (l1**2 + r2**2)]
+        d12 = [0.0, 0.0, m2 * l1 * r2, 0.0, 0.0, m2 * r2**2]
+        d22 = [0.0, 0.0, 0.0, 0.0, 0.0, m2 * r2**2]
+        s2 = (m2 * l1 * r2) ** 2 / 2.0  # m2² l1² r2² sin²(q2 + φ2) = s2 (1 − c5)
+        det = [0.0, 0.0, 0.0, 0.0, -s2, m1 * m2 * (r1 * r2) ** 2 + s2]
+        g2 = [0.0, 0.0, 0.0, g * m2 * r2, 0.0, 0.0]
+        g1 = [g * m1 * r1, g * m2 * l1, 0.0, g * m2 * r2, 0.0, 0.0]
+        neg = [-v for v in d12]
+        M = np.array([d11, d12, d12, d22, d22, neg, neg, d11, det, g1, g2])
+        for a in (P, phase, M):
+            a.setflags(write=False)
+        return P, phase, M
+
+    def terms(self, q: np.ndarray) -> np.ndarray:
+        """Everything the design model needs at q (n, 2) [rad], unchecked: (n, 11) rows
+
+            [D11, D12, D21, D22,  D22, −D12, −D21, D11,  det D,  G1, G2]
+
+        (D row-major, its adjugate, its determinant, G), from one product per row (the
+        per-sample path of `mass_matrix`, `gravity` and the design model)."""
+        P, phase, M = self._coefficients
+        return rows_times(M, np.cos(rows_times(P, q) + phase))
 
     def mass_matrix(self, q: npt.ArrayLike) -> np.ndarray:
-        """D(q) [kg·m²], (2, 2), symmetric positive definite; q: joint angles [rad], (2,)."""
-        _, q2 = _joint_angles(q)
-        (r1, _), (r2, phi2) = self._polar
-        coupling = self.l1 * r2 * math.cos(q2 + phi2)
-        d11 = self.m1 * r1**2 + self.m2 * (self.l1**2 + r2**2 + 2.0 * coupling)
-        d12 = self.m2 * (r2**2 + coupling)
-        return np.array([[d11, d12], [d12, self.m2 * r2**2]])
+        """D(q) [kg·m²], (n, 2, 2), symmetric positive definite; q: joint angles [rad],
+        (n, 2). One configuration is a batch of one: ``mass_matrix(q[None])[0]``."""
+        return self.terms(_joint_angles(q))[:, :4].reshape(-1, 2, 2)
 
     def gravity(self, q: npt.ArrayLike) -> np.ndarray:
-        """G(q) [N·m], (2,): joint torques that hold the arm still; q: [rad], (2,)."""
-        q1, q2 = _joint_angles(q)
-        (r1, phi1), (r2, phi2) = self._polar
-        g2 = self.g * self.m2 * r2 * math.cos(q1 + q2 + phi2)
-        g1 = self.g * (self.m1 * r1 * math.cos(q1 + phi1) + self.m2 * self.l1 * math.cos(q1))
-        return np.array([g1 + g2, g2])
+        """G(q) [N·m], (n, 2): joint torques that hold the arm still; q: [rad], (n, 2)."""
+        return self.terms(_joint_angles(q))[:, 9:]
 
 
 def point_mass_mjcf_model(arm: PointMassArm) -> mujoco.MjModel:
@@ -169,11 +193,11 @@ def point_mass_mjcf_model(arm: PointMassArm) -> mujoco.MjModel:
     return spec.compile()
 
 
-def _joint_angles(q: npt.ArrayLike) -> tuple[float, float]:
+def _joint_angles(q: npt.ArrayLike) -> np.ndarray:
     q_arr = np.asarray(q, dtype=float)
-    if q_arr.shape != (2,):
-        raise ValueError(f"q must have shape (2,), got {q_arr.shape}")
-    return float(q_arr[0]), float(q_arr[1])
+    if q_arr.ndim != 2 or q_arr.shape[1] != 2:
+        raise ValueError(f"q must have shape (n, 2), got {q_arr.shape}")
+    return q_arr
 
 
 def _polar(c: Point) -> tuple[float, float]:
