@@ -28,9 +28,10 @@ VARIANTS = {
         ["plant.x0=0.1", "seed=3", "sensors.noise_std=0.01"],
     ]),
     "two_link_dt_tdc": (PICKUP, [
-        [],
-        ["plant.payload_mass=100", "plant.payload_changes=[{time: 3, mass: 600}]"],
-        ["plant.q0=[0.4, -0.9]", "sensors.noise_std=1e-4", "seed=5"],
+        ["plant.payload_changes=[{time: 0.71, mass: 300}]"],
+        ["plant.payload_mass=100", "plant.payload_changes=[{time: 1.02, mass: 600}]"],
+        ["plant.q0=[0.4, -0.9]", "sensors.noise_std=1e-4", "seed=5",
+         "plant.payload_changes=[{time: 0.2, mass: 50}, {time: 0.9, mass: 0}]"],
         ["plant.payload_changes=[]", "plant.payload_mass=1000"],
     ]),
     "two_link_pid": (PID, [
@@ -60,7 +61,7 @@ def assert_same_run(a: Trajectory, b: Trajectory) -> None:
 @pytest.mark.parametrize("machine", list(VARIANTS))
 def test_each_simulation_of_a_batch_is_the_run_alone(machine: str) -> None:
     path, variants = VARIANTS[machine]
-    scenarios = [scenario.load(path, ["duration=1.5", *v]) for v in variants]
+    scenarios = [scenario.load(path, [*v, "duration=1.5"]) for v in variants]
     assert len(batches(scenarios)) == 1  # they do share one batch
     together = run_batch(assemble(scenarios, [str(path)] * len(scenarios)), poses=True)
     for sc, trajectory in zip(scenarios, together, strict=True):

@@ -9,11 +9,10 @@ import numpy as np
 import pytest
 
 from dtdc_twin import scenario
-from dtdc_twin.assemble import assemble
+from dtdc_twin.assemble import assemble, simulate
 from dtdc_twin.controllers.base import Controller
 from dtdc_twin.environment import make_environment
 from dtdc_twin.paths import SCENARIOS_DIR
-from dtdc_twin.runner import run
 
 FIG2_T04 = SCENARIOS_DIR / "first_order" / "fig2_dt_tdc_T04.yaml"
 NAIVE = SCENARIOS_DIR / "first_order" / "fig1_naive_tdc.yaml"
@@ -26,10 +25,10 @@ def rollout(env: dm_env.Environment, controller: Controller
     """One episode with u = controller.step(measured, reference), also on the last sample
     (as the runner logs it): the time steps and the controls (N, p)."""
     steps, controls = [env.reset()], []
-    controller.reset()
+    controller.reset(1)
     while True:
         obs = steps[-1].observation
-        controls.append(controller.step(obs["measured"], obs["reference"]))
+        controls.append(controller.step(obs["measured"][None], obs["reference"][None])[0])
         if steps[-1].last():
             return steps, np.array(controls)
         steps.append(env.step(controls[-1]))
@@ -44,7 +43,7 @@ def rollout(env: dm_env.Environment, controller: Controller
 def test_the_scenario_controller_reproduces_the_runner(path: Path,
                                                        overrides: list[str]) -> None:
     sc = scenario.load(path, overrides)
-    expected = run(sc, str(path))
+    expected = simulate(sc, str(path))
     parts = assemble(sc, str(path))  # the environment's plant, the scenario's controller
     steps, controls = rollout(make_environment(sc, str(path), parts), parts.controller)
     np.testing.assert_array_equal(np.array([s.observation["measured"] for s in steps]),
@@ -91,7 +90,7 @@ def test_action_spec_is_the_plant_input_range(path: Path, names: str,
     env = make_environment(scenario.load(path))
     spec = env.action_spec()
     if low is None or high is None:  # the arm: its torque motors' ctrlrange
-        low, high = env.physics.model.actuator_ctrlrange.T
+        low, high = assemble(scenario.load(path)).plant.model.actuator_ctrlrange.T
     assert spec.name == names and spec.shape == (len(names.split("\t")),)
     np.testing.assert_array_equal(spec.minimum, low)
     np.testing.assert_array_equal(spec.maximum, high)
@@ -117,4 +116,5 @@ def test_the_control_period_is_the_environment_step() -> None:
     env.reset()
     env.step(np.zeros(3))
     assert env.control_timestep() == sc.period == env.physics.time()
-    assert env.physics.data.time == pytest.approx(sc.period)  # MuJoCo's clock, shared
+    plant = env.physics.stepper.simulation.plant
+    assert plant.time == pytest.approx(sc.period)  # MuJoCo's clock, shared

@@ -26,12 +26,12 @@ def test_every_shipped_scenario_loads_and_assembles(path: Path) -> None:
 @pytest.mark.parametrize(("override", "expected"), [
     ("controller.gian=1",
      "--set controller.gian=1: controller.gian: unknown key in controller "
-     "(allowed: kind, gain, characteristic)"),
+     "(allowed: kind, gain)"),
     ("colour=red", "--set colour=red: colour: unknown key (allowed: name, description, "
-     "plant, controller, reference, inputs, period, duration, sensors, metrics, joystick, "
+     "plant, controller, reference, inputs, period, duration, sensors, metrics, "
      "uncertainty, seed)"),
     ("controller.kind=lqr", "--set controller.kind=lqr: controller.kind: unknown kind "
-     "'lqr' (allowed: dt_tdc, continuous_tdc, naive_tdc, pid, computed_torque, valve_pi)"),
+     "'lqr' (allowed: dt_tdc, continuous_tdc, naive_tdc)"),
     ("period=fast", "--set period=fast: period: must be a valid number, unable to parse "
      "string as a number, got 'fast'"),
     ("period=-0.1", "--set period=-0.1: period: must be greater than 0"),
@@ -64,11 +64,26 @@ def test_bad_values_name_file_key_and_what_is_allowed(override: str, expected: s
     ("inputs.x={kind: constant, value: .inf}", r"inputs\.x\.value: must be a finite number"),
     ("period=1e-9", r"duration: gives 8e\+09 samples of period 1e-09 s \(allowed: at most "
      r"10,000,000\)"),
-    ("joystick={max_cylinder_speed: -1}", r"joystick\.max_cylinder_speed: must be positive"),
 ])
 def test_non_finite_and_oversized_values_are_refused(override: str, message: str) -> None:
     with pytest.raises(ScenarioError, match=message):
         scenario.load(BASE, [override])
+
+
+def test_a_combination_the_machine_cannot_run_cannot_be_written() -> None:
+    """Each machine's scenario type takes only its own sections and kinds."""
+    with pytest.raises(ScenarioError, match=r"joystick: unknown key \(allowed: name, "):
+        scenario.load(BASE, ["joystick={max_cylinder_speed: 0.03}"])
+    excavator = SCENARIOS_DIR / "excavator" / "levelling_dt_tdc_0kg.yaml"
+    with pytest.raises(ScenarioError, match=r"joystick\.max_cylinder_speed: must be positive"):
+        scenario.load(excavator, ["joystick={max_cylinder_speed: -1}"])
+    with pytest.raises(ScenarioError, match=r"controller\.gain: unknown key in controller "
+                       r"\(allowed: kind, characteristic\)"):
+        scenario.load(excavator, ["controller.gain=0.5"])
+    with pytest.raises(ScenarioError, match=r"reference\.kind: unknown kind 'second_order' "
+                       r"\(allowed: first_order\)"):
+        scenario.load(excavator, ["reference={kind: second_order, natural_frequency: 1, "
+                                  "damping: 1}"])
 
 
 def test_errors_found_at_assembly_name_the_override() -> None:

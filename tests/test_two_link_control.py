@@ -77,6 +77,7 @@ def test_manipulator_form_is_eqs_13_to_15() -> None:
     T·δ₂(k−1) = q̇(k) − q̇(k−1) − T·D⁻¹(u(k−1) − G), q̇ by differences."""
     sc = scenario.load(DT_TDC)
     controller = assemble(sc, str(DT_TDC)).controller
+    controller.reset(1)
     assert isinstance(controller, FiniteDifferenceState)
     assert isinstance(controller.inner, DiscreteTDC)
     arm, T = PointMassArm.from_published(), sc.period
@@ -85,9 +86,9 @@ def test_manipulator_form_is_eqs_13_to_15() -> None:
     q_prev, v_prev, u_prev, g_prev, d_prev = None, None, None, None, None
     for _ in range(6):
         q, r = rng.uniform([0.2, -1.5], [0.8, -0.8]), rng.uniform([0.2, -1.5], [0.8, -0.8])
-        u = controller.step(q, r)
+        u = controller.step(q[None], r[None])[0]
         v = np.zeros(2) if q_prev is None else (q - q_prev) / T
-        D, G = arm.mass_matrix(q), arm.gravity(q)
+        D, G = arm.mass_matrix(q[None])[0], arm.gravity(q[None])[0]
         delta2 = np.zeros(2) if v_prev is None else (
             (v - v_prev) / T - np.linalg.solve(d_prev, u_prev - g_prev))
         phi2 = -wn**2 * q - 2 * zeta * wn * v + wn**2 * r
@@ -98,8 +99,8 @@ def test_manipulator_form_is_eqs_13_to_15() -> None:
 
 def test_period_must_divide_into_physics_steps() -> None:
     sc = scenario.load(DT_TDC, ["period=0.0505"])
-    with pytest.raises(ScenarioError, match=r"period: period 0\.0505 s is not an integer "
-                       r"multiple of the physics timestep 0\.001 s"):
+    with pytest.raises(ScenarioError, match=r"^--set period=0\.0505: period: 0\.0505 s is not "
+                       r"an integer multiple of the physics timestep 0\.001 s"):
         assemble(sc, str(DT_TDC))
 
 
@@ -112,10 +113,9 @@ def test_initial_pose_outside_the_joint_limits_is_refused() -> None:
 
 def test_baselines_are_refused_on_the_first_order_plant() -> None:
     path = SCENARIOS_DIR / "first_order" / "fig2_dt_tdc_T004.yaml"
-    sc = scenario.load(path, ["controller={kind: pid, kp: 1.0}"])
-    with pytest.raises(ScenarioError, match=r"controller\.kind: 'pid' is not available for "
-                       r"plant first_order \(allowed: dt_tdc, continuous_tdc, naive_tdc\)"):
-        assemble(sc, str(path))
+    with pytest.raises(ScenarioError, match=r"controller\.kind: unknown kind 'pid' "
+                       r"\(allowed: dt_tdc, continuous_tdc, naive_tdc\)"):
+        scenario.load(path, ["controller={kind: pid, kp: 1.0}"])
 
 
 def test_dt_tdc_copes_with_filtered_noisy_quantized_sensors() -> None:
