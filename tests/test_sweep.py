@@ -12,8 +12,10 @@ import pytest
 from dtdc_twin import scenario
 from dtdc_twin import sweep as sweep_module
 from dtdc_twin.cli import main
+from dtdc_twin.controllers.dt_tdc import DiscreteTDC
 from dtdc_twin.paths import SCENARIOS_DIR
 from dtdc_twin.scenario import with_overrides
+from dtdc_twin.simulation import Simulation
 from dtdc_twin.sweep import parse_uncertain, plan, read_rows, sweep
 from tests.helpers import FIRST_ORDER
 
@@ -36,12 +38,12 @@ def _timeless(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
 def _count_runs(monkeypatch: pytest.MonkeyPatch) -> list[float]:
     """Record the period of every run made in this process (``jobs=1``)."""
     calls: list[float] = []
-    real = sweep_module.run
+    real = sweep_module.run_batch
 
-    def counted(sc: scenario.Scenario, *args: Any) -> Any:
-        calls.append(sc.period)
-        return real(sc, *args)
-    monkeypatch.setattr(sweep_module, "run", counted)
+    def counted(simulation: Simulation, *args: Any, **kwargs: Any) -> Any:
+        calls.extend([simulation.period] * simulation.n)
+        return real(simulation, *args, **kwargs)
+    monkeypatch.setattr(sweep_module, "run_batch", counted)
     return calls
 
 
@@ -121,13 +123,13 @@ def test_bad_input_is_one_line_before_anything_runs(
 
 
 def test_failing_and_diverging_runs_become_rows(monkeypatch: pytest.MonkeyPatch) -> None:
-    real = sweep_module.run
+    real = sweep_module.run_batch
 
-    def flaky(sc: scenario.Scenario, *args: Any) -> Any:
-        if sc.period == 0.2 and sc.controller.kind == "dt_tdc":
+    def flaky(simulation: Simulation, *args: Any, **kwargs: Any) -> Any:
+        if simulation.period == 0.2 and isinstance(simulation.controller, DiscreteTDC):
             raise FloatingPointError("overflow\nin the plant")
-        return real(sc, *args)
-    monkeypatch.setattr(sweep_module, "run", flaky)
+        return real(simulation, *args, **kwargs)
+    monkeypatch.setattr(sweep_module, "run_batch", flaky)
     rows = sweep(SC, GRID, SOURCE)
     assert rows[0]["status"] == "error: FloatingPointError: overflow in the plant"
     assert "peak_error" not in rows[0] and rows[0]["period"] == 0.2
@@ -155,15 +157,15 @@ def test_a_rerun_into_the_same_folder_resumes(tmp_path: Path,
 def test_ctrl_c_keeps_the_finished_rows_and_exits_130(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    real = sweep_module.run
+    real = sweep_module.run_batch
     calls = []
 
-    def interrupted(sc: scenario.Scenario, *args: Any) -> Any:
+    def interrupted(simulation: Simulation, *args: Any, **kwargs: Any) -> Any:
         if len(calls) == 2:
             raise KeyboardInterrupt
-        calls.append(sc)
-        return real(sc, *args)
-    monkeypatch.setattr(sweep_module, "run", interrupted)
+        calls.append(simulation)
+        return real(simulation, *args, **kwargs)
+    monkeypatch.setattr(sweep_module, "run_batch", interrupted)
     out = tmp_path / "out"
     assert main(["sweep", str(BASE), "--grid", "period=0.1,0.2,0.4", "--jobs", "1",
                  "--out", str(out), *(a for s in SHORT for a in ("--set", s))]) == 130
