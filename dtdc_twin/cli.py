@@ -8,7 +8,6 @@ import json
 import os
 import sys
 from collections.abc import Iterable, Iterator, Sequence
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -109,17 +108,6 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def versions() -> dict[str, str]:
-    """Versions of this package and of the ones its results depend on."""
-    out = {"dtdc_twin": __version__}
-    for name in ("mujoco", "dm-control", "rerun-sdk", "numpy", "scipy"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            continue
-    return out
-
-
 def _run(args: argparse.Namespace) -> int:
     from dtdc_twin import recording, scenario
     from dtdc_twin.assemble import assemble, spec_of
@@ -143,7 +131,7 @@ def _run(args: argparse.Namespace) -> int:
     views = spec_of(sc).views
     if recorded:
         content = recording.RecordingContent(
-            sc.name, scenario.dump(sc), versions(), summary.as_dict(), views=views,
+            sc.name, scenario.dump(sc), summary.as_dict(), views=views,
             model=simulation.plant.model)
         recording.write(trajectory, content, out, spawn=args.spawn)
     if args.png is not None:

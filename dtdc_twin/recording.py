@@ -13,6 +13,7 @@ import contextlib
 import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from dtdc_twin import __version__
 from dtdc_twin.machines.spec import DEFAULT_VIEWS
 from dtdc_twin.output import atomic_path
 from dtdc_twin.trajectory import Trajectory
@@ -35,8 +37,8 @@ class RecordingContent:
     Attributes:
       name: recording name (the scenario's name).
       scenario_yaml: the effective scenario, as YAML.
-      versions: package → version, stored in the recording.
       summary: metric → value, stored as a table.
+      versions: package → version, stored in the recording (default: this environment's).
       views: plot layout: the machine's views (`dtdc_twin.machines.spec.View`).
       model: the MuJoCo model of the plant, for the 3D view (with the trajectory's body
         poses); None for plants without one.
@@ -44,10 +46,21 @@ class RecordingContent:
 
     name: str
     scenario_yaml: str
-    versions: Mapping[str, str]
     summary: Mapping[str, Any] = field(default_factory=dict)
+    versions: Mapping[str, str] = field(default_factory=lambda: package_versions())
     views: Sequence[tuple[str, Sequence[str]]] = DEFAULT_VIEWS
     model: mujoco.MjModel | None = None
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of this package and of the ones its results depend on."""
+    out = {"dtdc_twin": __version__}
+    for name in ("mujoco", "dm-control", "rerun-sdk", "numpy", "scipy"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
 
 
 def entity(series_name: str) -> str:

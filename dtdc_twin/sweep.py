@@ -256,12 +256,11 @@ def _row(task: Task, trajectory: Trajectory, record_dir: Path | None, model: Any
 def _record(task: Task, trajectory: Trajectory, summary: Summary, path: Path,
             model: Any) -> None:
     from dtdc_twin import recording
-    from dtdc_twin.cli import versions
     from dtdc_twin.scenario import dump
 
     spec = spec_of(task.scenario)
     content = recording.RecordingContent(
-        f"{task.scenario.name}_{task.key}", dump(task.scenario), versions(), summary.as_dict(),
+        f"{task.scenario.name}_{task.key}", dump(task.scenario), summary.as_dict(),
         views=spec.views, model=model)
     recording.write(trajectory, content, path)
 

@@ -19,8 +19,8 @@ def run_and_file(tmp_path_factory: pytest.TempPathFactory
                  ) -> tuple[scenario.Scenario, Trajectory, Path]:
     sc, tr = run_file(FIRST_ORDER / "fig2_dt_tdc_T04.yaml")
     path = tmp_path_factory.mktemp("rrd") / "run.rrd"
-    content = recording.RecordingContent(sc.name, scenario.dump(sc), {"dtdc_twin": "test"},
-                                         {"status": tr.status})
+    content = recording.RecordingContent(sc.name, scenario.dump(sc), {"status": tr.status},
+                                         versions={"dtdc_twin": "test"})
     recording.write(tr, content, path)
     return sc, tr, path
 
@@ -58,7 +58,7 @@ def test_no_temporary_file_is_left_and_a_failed_write_keeps_the_old_file(
         def items(self) -> Any:
             raise OSError(28, "No space left on device")
 
-    broken = recording.RecordingContent(sc.name, "", FailingMidWrite())
+    broken = recording.RecordingContent(sc.name, "", versions=FailingMidWrite())
     with pytest.raises(OutputError, match=r"keep\.rrd: cannot write"):
         recording.write(tr, broken, target)
     assert target.read_bytes() == b"earlier output"

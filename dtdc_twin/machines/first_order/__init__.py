@@ -4,12 +4,28 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
 from dtdc_twin import building
 from dtdc_twin.config import ScenarioBase
+from dtdc_twin.controllers.base import ControlAffineModel
 from dtdc_twin.machines.first_order.config import FirstOrderScenario
-from dtdc_twin.machines.first_order.plant import DESIGN_MODEL, FirstOrderPlant
+from dtdc_twin.machines.first_order.plant import FirstOrderPlant
 from dtdc_twin.machines.spec import MachineSpec
+from dtdc_twin.plant import Vector
 from dtdc_twin.simulation import Parts
+
+
+def _zero_drift(x: Vector) -> Vector:
+    return np.zeros_like(x)
+
+
+def _unit_input(x: Vector) -> Vector:
+    return np.ones((x.shape[0], 1, 1))
+
+
+#: The design model of the paper's example: cos(x) is treated as unknown, f = 0, B = 1.
+DESIGN_MODEL = ControlAffineModel(f=_zero_drift, B=_unit_input)
 
 
 def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:

@@ -11,20 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dtdc_twin.controllers.base import ControlAffineModel
 from dtdc_twin.plant import Vector
-
-
-def _zero_drift(x: Vector) -> Vector:
-    return np.zeros_like(x)
-
-
-def _unit_input(x: Vector) -> Vector:
-    return np.ones((x.shape[0], 1, 1))
-
-
-#: The design model of the paper's example: cos(x) is treated as unknown, f = 0, B = 1.
-DESIGN_MODEL = ControlAffineModel(f=_zero_drift, B=_unit_input)
 
 
 class FirstOrderPlant:
