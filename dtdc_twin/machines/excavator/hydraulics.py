@@ -1,6 +1,8 @@
 """The excavator's hydraulics: the truth the controller never sees (the paper's unknown dynamics).
 
-Signal path, per cylinder i ∈ (boom, stick, bucket), all numpy over the 3 cylinders:
+Signal path, per cylinder i ∈ (boom, stick, bucket), all numpy over a batch of n simulations
+× 3 cylinders, each simulation with its own `HydraulicParams` (a Monte-Carlo sweep varies the
+physics); a single run is a batch of one:
 
 1. **PWM → servo.** The controller sends a normalised command u ∈ [−1, 1]: a pulse of
    width 1.5 ms + 0.5 ms·u in a 20 ms (50 Hz) frame, clipped to 1.0–2.0 ms. A Graupner-class
@@ -19,11 +21,12 @@ Signal path, per cylinder i ∈ (boom, stick, bucket), all numpy over the 3 cyli
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from dtdc_twin.errors import ModelError
 from dtdc_twin.plant import Vector
@@ -32,6 +35,8 @@ from dtdc_twin.plant import Vector
 _MAX_NEWTON = 50
 #: Newton stops once the flow residual is below this fraction of the pump flow.
 _FLOW_TOLERANCE = 1e-10
+#: Constants as 0-d arrays: numpy broadcasts them faster than Python floats.
+_ZERO, _ONE, _MINUS_ONE = np.zeros(()), np.ones(()), -np.ones(())
 
 
 @dataclass(frozen=True)
@@ -101,8 +106,23 @@ class HydraulicParams:
         return math.pi * (self.bore**2 - self.rod**2) / 4.0
 
 
+def _batch(params: Sequence[HydraulicParams], component: str) -> tuple[HydraulicParams, ...]:
+    """The per-simulation parameters as a tuple, refusing an empty batch."""
+    batch = tuple(params)
+    if not batch:
+        raise ModelError(f"hydraulics: {component} needs the parameters of at least one "
+                         "simulation")
+    return batch
+
+
+def _column(values: Sequence[float]) -> Vector:
+    """One value per simulation as an (n, 1) column."""
+    return np.array(values, dtype=float)[:, None]
+
+
 class ServoBank:
-    """The three valve servos: a rate-limited first-order lag from command u to spool s,
+    """The three valve servos of each simulation: a rate-limited first-order lag from
+    command u to spool s,
 
         ṡ = sat_r((u − s)/τ),   sat_r(z) = min(max(z, −r), r),   u clipped to [−1, 1],
 
@@ -110,64 +130,78 @@ class ServoBank:
     the error decays as exp(−t/τ), never faster than r. Servo backlash is neglected.
 
     Attributes:
-      position: spool positions s [-], (3,).
+      n: number of simulations.
+      time_constant: τ [s], (n, 1), one per simulation.
+      rate_limit: r [1/s], (n, 1), one per simulation.
+      position: spool positions s [-], (n, 3).
     """
 
-    def __init__(self, params: HydraulicParams) -> None:
-        self.time_constant = params.servo_time_constant
-        self.rate_limit = params.servo_rate_limit
+    def __init__(self, params: Sequence[HydraulicParams]) -> None:
+        batch = _batch(params, "ServoBank")
+        self.n = len(batch)
+        self.time_constant = _column([p.servo_time_constant for p in batch])
+        self.rate_limit = _column([p.servo_rate_limit for p in batch])
+        # Broadcast to (n, 3) once: same-shape operands take numpy's fast loops.
+        self._tau = np.repeat(self.time_constant, 3, axis=1)
+        self._rate = np.repeat(self.rate_limit, 3, axis=1)
+        self._slew_band = self._rate * self._tau  # r·τ [-]
         self.reset()
 
     def reset(self) -> None:
         """Centre the spools."""
-        self.position: Vector = np.zeros(3)
+        self.position: Vector = np.zeros((self.n, 3))
 
     def advance(self, u: ArrayLike, dt: float) -> Vector:
-        """Hold the command over dt and return the new spool positions.
+        """Hold the commands over dt and return the new spool positions.
 
         Args:
-          u: normalised PWM commands [-], (3,).
-          dt: duration [s], ≥ 0.
+          u: normalised PWM commands [-], (n, 3).
+          dt: duration [s], ≥ 0, the same for the whole batch.
         Returns:
-          s: spool positions at the end [-], (3,).
+          s: spool positions at the end [-], (n, 3) (a copy of `position`).
         """
         if dt < 0.0:
             raise ValueError(f"servo: dt must be non-negative, got {dt}")
-        tau, rate = self.time_constant, self.rate_limit
-        target = np.minimum(np.maximum(np.asarray(u, dtype=float), -1.0), 1.0)
+        target = np.minimum(np.maximum(np.asarray(u, dtype=float), _MINUS_ONE), _ONE)
+        if target.shape != self.position.shape:
+            raise ValueError(f"servo: u must have shape {self.position.shape}, got "
+                             f"{target.shape}")
+        tau, rate = self._tau, self._rate
         error = target - self.position
-        slew_time = np.minimum(np.maximum((np.abs(error) - rate * tau) / rate, 0.0), dt)
+        slew_time = np.minimum(np.maximum((np.abs(error) - self._slew_band) / rate, _ZERO), dt)
         error = (error - np.sign(error) * rate * slew_time) * np.exp((slew_time - dt) / tau)
         self.position = target - error
         return self.position.copy()
 
 
 class CircuitState(NamedTuple):
-    """One solution of the circuit, for the actuators and the logs.
+    """One solution of the circuit for each simulation, for the actuators and the logs.
 
     Attributes:
-      supply_pressure: P_s [Pa], pump outlet.
-      load_pressure: P_L [Pa], (3,), of the side the spool sign selects (A for s ≥ 0).
-      metering_flow: Q [m³/s], (3,), into each cylinder, ≥ 0.
-      bypass_flow: Q_b [m³/s], pump → tank through the centre passage.
-      relief_flow: Q_r [m³/s], through the relief valve (P_s = P_r).
-      makeup_flow: Q_m [m³/s], drawn from tank by overrunning loads (P_s = 0).
-      rod_velocity: v [m/s], (3,), positive extending.
+      supply_pressure: P_s [Pa], (n,), pump outlet.
+      load_pressure: P_L [Pa], (n, 3), of the side the spool sign selects (A for s ≥ 0).
+      metering_flow: Q [m³/s], (n, 3), into each cylinder, ≥ 0.
+      bypass_flow: Q_b [m³/s], (n,), pump → tank through the centre passage.
+      relief_flow: Q_r [m³/s], (n,), through the relief valve (P_s = P_r).
+      makeup_flow: Q_m [m³/s], (n,), drawn from tank by overrunning loads (P_s = 0).
+      rod_velocity: v [m/s], (n, 3), positive extending.
     """
 
-    supply_pressure: float
+    supply_pressure: Vector
     load_pressure: Vector
     metering_flow: Vector
-    bypass_flow: float
-    relief_flow: float
-    makeup_flow: float
+    bypass_flow: Vector
+    relief_flow: Vector
+    makeup_flow: Vector
     rod_velocity: Vector
 
 
 class HydraulicCircuit:
-    """Pump, relief valve, open-centre valve and the three cylinders, in steady state.
+    """Pump, relief valve, open-centre valve and the three cylinders of each simulation, in
+    steady state; one `HydraulicParams` per simulation.
 
-    Per cylinder i, with metering opening x_i and the side selected by the spool sign:
+    Per simulation and cylinder i, with metering opening x_i and the side selected by the
+    spool sign:
 
         x_i   = clip((|s_i| − d_i) / (1 − d_i), 0, 1)
         σ_i   = 1/A_p if s_i ≥ 0 else −1/A_a            signed inverse area [1/m²]
@@ -183,7 +217,8 @@ class HydraulicCircuit:
 
     The bypass sections, A_b c_i with c_i = (1 − x_i)^n, are in series:
     A_eff = A_b (Σ_i c_i⁻²)^(−1/2) and Q_b = C_d A_eff √(2 P_s/ρ), so any spool at full
-    stroke shuts the centre. It is handled as a fourth orifice, to tank (P_L = 0). P_s balances
+    stroke shuts the centre (c_i = 0: c_i⁻² = ∞, A_eff = 0). It is handled as a fourth
+    orifice, to tank (P_L = 0). P_s balances
 
         Q_p = Q_b + Σ_i Q_i + Q_r − Q_m,   0 ≤ P_s ≤ P_r.
 
@@ -194,92 +229,183 @@ class HydraulicCircuit:
     P_s stalls its cylinder and a heavier one extends slower; at full stroke the centre is
     shut and the pump a flow source, so retracting is faster by A_p/A_a.
 
-    Root finding: g is evaluated at the nodes {P_r} ∪ {P_L of the open orifices} clipped to
-    [0, P_r]. On the bracket [a, b] of consecutive nodes with g(a) < 0 ≤ g(b) no orifice
-    opens, and with P = a + w² every term is c √(k + w²), k ≥ 0: convex in w, with a finite
-    slope even for a term opening at a. Newton in w starts at the chord's zero, left of the
-    root; its first step lands right of the root and the next ones decrease quadratically.
+    Root finding, row by row of the batch: g is evaluated at the 5 nodes {P_r} ∪ {P_L of
+    the open orifices} clipped to [0, P_r] (a closed orifice gives the node 0), sorted; the
+    bracket index j is the first node with g ≥ 0 (j = 0: makeup, j = 5: relief). On the
+    bracket [a, b] of consecutive nodes with g(a) < 0 ≤ g(b) no orifice opens, and with
+    P = a + w² every term is c √(k + w²), k ≥ 0: convex in w, with a finite slope even for
+    a term opening at a. Newton in w starts at the chord's zero, left of the root; its first
+    step lands right of the root and the next ones decrease quadratically. A row stops once
+    |g| ≤ 10⁻¹⁰ Q_p (its w is then frozen, so it gives the same P_s whatever the other rows
+    do), after 50 iterations at most. The makeup and relief rows take a = b = 0 or P_r and
+    stay frozen; a row that holds NaN comes out NaN without disturbing the others.
 
     Neglected: tank-line losses (tank at 0 Pa), leakage, relief override,
     oil compressibility and line dynamics (the flow settles instantly next to the servo).
+
+    Attributes:
+      params: the hydraulic parameters of each simulation, (n,).
+      n: number of simulations.
     """
 
-    def __init__(self, params: HydraulicParams) -> None:
-        self.params = params
-        orifice = params.discharge_coefficient * math.sqrt(2.0 / params.oil_density)
-        self._metering_gain = orifice * params.metering_area
-        self._bypass_gain = orifice * params.bypass_area
-        dead_zone = np.array(params.dead_zone)
-        self._opening_scale = 1.0 / (1.0 - dead_zone)
+    def __init__(self, params: Sequence[HydraulicParams]) -> None:
+        batch = _batch(params, "HydraulicCircuit")
+        self.params = batch
+        n = self.n = len(batch)
+        extend_gain, retract_gain, bypass_gain = [], [], []
+        for p in batch:
+            orifice = p.discharge_coefficient * math.sqrt(2.0 / p.oil_density)
+            metering = orifice * p.metering_area
+            cubes = p.piston_area**3 + p.annulus_area**3
+            extend_gain.append(metering * math.sqrt(p.piston_area**3 / cubes))
+            retract_gain.append(metering * math.sqrt(p.annulus_area**3 / cubes))
+            bypass_gain.append(orifice * p.bypass_area)
+        # Per-simulation constants, broadcast once to the shapes they meet (faster loops).
+        dead_zone = np.array([p.dead_zone for p in batch])
+        self._opening_scale = 1.0 / (1.0 - dead_zone)  # (n, 3)
         self._opening_offset = dead_zone * self._opening_scale
-        self._extend_inverse_area = 1.0 / params.piston_area
-        self._retract_inverse_area = -1.0 / params.annulus_area
-        cubes = params.piston_area**3 + params.annulus_area**3
-        self._extend_meter_out = math.sqrt(params.piston_area**3 / cubes)
-        self._retract_meter_out = math.sqrt(params.annulus_area**3 / cubes)
+        # Per side, (n, 2, 3): κ C_d √(2/ρ) A_m and the signed inverse area σ.
+        self._extend = np.broadcast_to(np.stack(
+            [extend_gain, [1.0 / p.piston_area for p in batch]], axis=1)[:, :, None],
+            (n, 2, 3)).copy()
+        self._retract = np.broadcast_to(np.stack(
+            [retract_gain, [-1.0 / p.annulus_area for p in batch]], axis=1)[:, :, None],
+            (n, 2, 3)).copy()
+        self._bypass_gain = np.array(bypass_gain)  # C_d √(2/ρ) A_b, (n,)
+        # numpy's `**` squares for the exponent 2 and takes the root for 0.5: a mixed batch
+        # does the same for those rows, so that each row matches its run alone.
+        exponent = np.array([p.bypass_exponent for p in batch], dtype=float)
+        self._exponent: float | Vector = float(exponent[0])
+        self._exact_powers: tuple[tuple[NDArray[np.bool_], Callable[[Vector], Vector]],
+                                  ...] = ()
+        if np.any(exponent != exponent[0]):
+            self._exponent = exponent[:, None]
+            self._exact_powers = tuple(
+                (mask[:, None], op) for value, op in ((2.0, np.square), (0.5, np.sqrt))
+                if (mask := exponent == value).any())
+        pump = np.array([p.pump_flow for p in batch])  # Q_p [m³/s]
+        relief = np.array([p.relief_pressure for p in batch])  # P_r [Pa]
+        self._pump = pump
+        self._pump_nodes = np.repeat(pump[:, None], 5, axis=1)
+        self._pump_cell = pump[:, None, None].copy()
+        self._relief = np.repeat(relief[:, None], 4, axis=1)
+
+        # Work arrays, written in place by every solve (the returned state owns its arrays).
+        # Orifices 0–2 meter into the cylinders, orifice 3 is the centre passage (P_L = 0).
+        self._load = np.zeros((n, 4))
+        self._load_cylinders = self._load[:, :3]
+        self._load_row = self._load[:, None, :]
+        self._load_column = self._load[:, :, None]
+        self._gain = np.zeros((n, 4))
+        self._gain_metering = self._gain[:, :3]
+        self._gain_bypass = self._gain[:, 3]
+        self._gain_row = self._gain[:, None, :]
+        self._gain_column = self._gain[:, :, None]
+        self._inverse_centre_row = np.zeros((n, 1, 3))
+        self._inverse_centre = self._inverse_centre_row[:, 0, :]
+        self._inverse_centre_column = self._inverse_centre_row.reshape(n, 3, 1)
+        self._centre_sum = np.zeros((n, 1, 1))
+        self._centre_sum_flat = self._centre_sum.reshape(n)
+        self._clipped = np.zeros((n, 4))
+        self._open = np.zeros((n, 4))
+        # Per simulation, by column: nodes [0, P_L (4, sorted), P_r, P_r], g at the nodes
+        # [−1, g (5), 0], tolerance [∞, ∞, 10⁻¹⁰ Q_p (4), ∞], the relief factor
+        # [0 (6), 1] and the makeup one [0, −1, 0 (5)] of the imbalance Q_p − Q_b − Σ Q_i.
+        # Row r of flat[_gather + j] holds (a, b, g(a), g(b), tolerance, relief, makeup) of
+        # bracket j: for j = 0 (g ≥ 0 at the first node: makeup), a = b = 0; for j = 5
+        # (g < 0 at P_r: relief), a = b = P_r; both stay frozen.
+        self._table = np.zeros((n, 5, 7))
+        self._table[:, 0, 5:] = relief[:, None]
+        self._table[:, 1, 0] = -1.0
+        self._table[:, 2, :] = np.inf
+        self._table[:, 2, 2:6] = (_FLOW_TOLERANCE * pump)[:, None]
+        self._table[:, 3, 6] = 1.0
+        self._table[:, 4, 1] = -1.0
+        self._node_loads = self._table[:, 0, 1:5]
+        self._node_column = self._table[:, 0, 1:6, None]
+        self._node_excess = self._table[:, 1, 1:6]
+        self._excess_row = self._table[:, 1:2, 1:]
+        self._flat = self._table.reshape(-1)
+        start = 35 * np.arange(n) + 1
+        self._gather = np.stack([start - 1, start, start + 6, start + 7, start + 14,
+                                 start + 21, start + 28])[:, :, None, None]
+        self._matrix = np.zeros((n, 5, 4))
+        self._node_flow = np.zeros((n, 5, 1))
+        self._node_flow_flat = self._node_flow[:, :, 0]
+        self._negative = np.zeros((n, 1, 6), dtype=bool)
+        self._roots = np.zeros((2, n, 4, 1))  # √(k + w²) and its inverse, per orifice
+        self._root = self._roots[0]
+        self._inverse_root = self._roots[1]
 
     def solve(self, s: ArrayLike, force: ArrayLike) -> CircuitState:
-        """Steady state of the circuit.
+        """Steady state of the circuit of each simulation.
 
         Args:
-          s: spool positions [-], (3,), in [−1, 1].
-          force: actuator forces F [N], (3,), positive pushing the rod out.
+          s: spool positions [-], (n, 3), in [−1, 1].
+          force: actuator forces F [N], (n, 3), positive pushing the rod out.
         """
         s = np.asarray(s, dtype=float)
+        force = np.asarray(force, dtype=float)
+        if s.shape != self._load_cylinders.shape or force.shape != s.shape:
+            raise ValueError(f"hydraulics: s and force must have shape "
+                             f"{self._load_cylinders.shape}, got {s.shape} and {force.shape}")
+        with np.errstate(all="ignore"):  # shut centres divide by 0; frozen rows compute junk
+            return self._solve(s, force)
+
+    def _solve(self, s: Vector, force: Vector) -> CircuitState:
+        side = np.where((s >= _ZERO)[:, None, :], self._extend, self._retract)  # (n, 2, 3)
         opening = np.minimum(
-            np.maximum(np.abs(s) * self._opening_scale - self._opening_offset, 0.0), 1.0)
-        inverse_area = np.where(s >= 0.0, self._extend_inverse_area, self._retract_inverse_area)
-        centre = (1.0 - opening) ** self.params.bypass_exponent
-        if centre.min() > 0.0:
-            inverse_centre = 1.0 / centre
-            bypass_gain = self._bypass_gain / math.sqrt(float(inverse_centre @ inverse_centre))
-        else:
-            bypass_gain = 0.0
-        # Orifices 0–2 meter into the cylinders, orifice 3 is the centre passage.
-        meter_out = np.where(s >= 0.0, self._extend_meter_out, self._retract_meter_out)
-        gain = np.concatenate((self._metering_gain * meter_out * opening, (bypass_gain,)))
-        p_load = np.concatenate((inverse_area * np.asarray(force, dtype=float), (0.0,)))
+            np.maximum(np.abs(s) * self._opening_scale - self._opening_offset, _ZERO), _ONE)
+        closing = _ONE - opening
+        centre = closing ** self._exponent
+        for rows, power in self._exact_powers:
+            np.copyto(centre, power(closing), where=rows)
+        np.reciprocal(centre, out=self._inverse_centre)
+        np.matmul(self._inverse_centre_row, self._inverse_centre_column, out=self._centre_sum)
+        np.divide(self._bypass_gain, np.sqrt(self._centre_sum_flat), out=self._gain_bypass)
+        np.multiply(side[:, 0], opening, out=self._gain_metering)
+        inverse_area = side[:, 1]
+        np.multiply(inverse_area, force, out=self._load_cylinders)
 
-        q_pump, p_relief = self.params.pump_flow, self.params.relief_pressure
-        nodes = np.concatenate(
-            (np.minimum(np.maximum(p_load, 0.0), p_relief) * (gain > 0.0), (p_relief,)))
-        nodes.sort()
-        excess = np.sqrt(np.maximum(nodes[:, None] - p_load, 0.0)) @ gain - q_pump
-        j = int(excess.searchsorted(0.0))
-        if j == 0:
-            p_supply = 0.0
-        elif j == nodes.size:
-            p_supply = p_relief
-        else:
-            p_supply = self._bracketed_root(float(nodes[j - 1]), float(nodes[j]),
-                                            float(excess[j - 1]), float(excess[j]),
-                                            p_load, gain)
+        # g at the nodes, and the bracket index j of each row.
+        np.maximum(self._load, _ZERO, out=self._clipped)
+        np.minimum(self._clipped, self._relief, out=self._clipped)
+        np.sign(self._gain, out=self._open)  # 1 if open, 0 if not: gains are ≥ 0
+        np.multiply(self._clipped, self._open, out=self._node_loads)
+        self._node_loads.sort(axis=1)  # all ≤ P_r, the last node
+        np.subtract(self._node_column, self._load_row, out=self._matrix)
+        np.maximum(self._matrix, _ZERO, out=self._matrix)
+        np.sqrt(self._matrix, out=self._matrix)
+        np.matmul(self._matrix, self._gain_column, out=self._node_flow)
+        np.subtract(self._node_flow_flat, self._pump_nodes, out=self._node_excess)
+        np.less(self._excess_row, _ZERO, out=self._negative)
+        j = self._negative.argmin(axis=2, keepdims=True)  # (n, 1, 1)
+        bracket = self._flat[self._gather + j]
+        a, b, excess_a, excess_b = bracket[0], bracket[1], bracket[2], bracket[3]  # (n, 1, 1)
+        tolerance = bracket[4]
 
-        flow = gain * np.sqrt(np.maximum(p_supply - p_load, 0.0))
-        imbalance = q_pump - sum(flow.tolist())
-        return CircuitState(
-            supply_pressure=p_supply,
-            load_pressure=p_load[:3],
-            metering_flow=flow[:3],
-            bypass_flow=float(flow[3]),
-            relief_flow=imbalance if j == nodes.size else 0.0,
-            makeup_flow=-imbalance if j == 0 else 0.0,
-            rod_velocity=inverse_area * flow[:3],
-        )
-
-    def _bracketed_root(self, a: float, b: float, excess_a: float, excess_b: float,
-                        p_load: Vector, gain: Vector) -> float:
-        """P_s [Pa] in [a, b], where g(a) = excess_a < 0 ≤ excess_b = g(b) [m³/s];
-        p_load, gain: (4,), orifice 3 the centre passage. See the class docstring."""
-        q_pump = self.params.pump_flow
-        coefficient = gain * (p_load < b)
-        offset = np.maximum(a - p_load, 0.0)
-        w_max = math.sqrt(b - a)
+        # Newton in w on [a, b], P = a + w² (see the class docstring).
+        coefficient = self._gain_row * (self._load_row < b)  # (n, 1, 4)
+        offset = np.maximum(a - self._load_column, _ZERO)  # (n, 4, 1)
+        w_max = np.sqrt(b - a)
         w = w_max * excess_a / (excess_a - excess_b)
         for _ in range(_MAX_NEWTON):
-            root = np.sqrt(offset + w * w)
-            excess = float(coefficient @ root) - q_pump
-            if abs(excess) <= _FLOW_TOLERANCE * q_pump:
+            np.sqrt(offset + w * w, out=self._root)
+            np.reciprocal(self._root, out=self._inverse_root)
+            flow_sums = np.matmul(coefficient, self._roots)  # g + Q_p, g'/w: (2, n, 1, 1)
+            excess = flow_sums[0] - self._pump_cell
+            moving = np.abs(excess) > tolerance
+            if not np.count_nonzero(moving):
                 break
-            w = min(w - excess / (w * float(coefficient @ (1.0 / root))), w_max)
-        return min(a + w * w, b)
+            step = w - excess / (w * flow_sums[1])
+            np.copyto(w, np.minimum(step, w_max), where=moving)
+        p_supply = np.minimum(a + w * w, b)  # (n, 1, 1)
+
+        flow = self._gain * np.sqrt(np.maximum(p_supply[:, 0] - self._load, _ZERO))
+        imbalance = self._pump - flow.sum(axis=1)
+        relief_makeup = bracket[5:].reshape(2, self.n) * imbalance
+        relief_makeup += _ZERO  # no −0.0
+        metering = flow[:, :3]
+        return CircuitState(p_supply.reshape(self.n), self._load_cylinders.copy(), metering,
+                            flow[:, 3], relief_makeup[0], relief_makeup[1],
+                            inverse_area * metering)
