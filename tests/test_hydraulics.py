@@ -526,6 +526,10 @@ def test_batch_rows_equal_each_simulation_solved_alone() -> None:
                  for i, p in enumerate(params)]
         order = np.random.default_rng(0).permutation(n)
         shuffled = HydraulicCircuit([params[i] for i in order]).solve(s[order], force[order])
+        servos = ServoBank(params).advance(s, 0.03)  # the spools as commands
+    for i, p in enumerate(params):
+        assert np.array_equal(servos[i], ServoBank([p]).advance(s[i:i + 1], 0.03)[0],
+                              equal_nan=True)
     for i in range(n):
         for name, together, single, moved in zip(CircuitState._fields, batch, alone[i],
                                                  shuffled, strict=True):
