@@ -9,7 +9,12 @@ import pytest
 from dtdc_twin import scenario
 from dtdc_twin.assemble import assemble, build_excavator
 from dtdc_twin.errors import ScenarioError
-from dtdc_twin.machines.excavator.characteristic import RAMP, SHIPPED, ValveCharacteristic
+from dtdc_twin.machines.excavator.characteristic import (
+    RAMP,
+    SHIPPED,
+    STANDSTILL,
+    ValveCharacteristic,
+)
 from dtdc_twin.machines.excavator.controllers import CylinderTDC, JoystickCascade
 from dtdc_twin.machines.excavator.identification import identify
 from dtdc_twin.paths import SCENARIOS_DIR
@@ -42,12 +47,37 @@ def test_characteristic_has_dead_zones_and_an_inverse_across_them() -> None:
     zones = GAMMA.dead_zone()
     assert np.all(zones[:, 0] < 0) and np.all(zones[:, 1] > 0)
     assert np.all(GAMMA.v_min < -0.03) and np.all(GAMMA.v_max > 0.03)
-    for w in (0.004, 0.02, -0.004, -0.03):
-        target = np.full(3, w)
-        np.testing.assert_allclose(GAMMA(GAMMA.inverse(target)), target, atol=1e-9)
-    np.testing.assert_array_equal(GAMMA.inverse(np.zeros(3)), np.zeros(3))
-    small = GAMMA.inverse(np.full(3, RAMP / 2))
-    np.testing.assert_allclose(small, zones[:, 1] / 2)  # ramps to the edge, no flip-flop
+    target = np.repeat([[0.004], [0.02], [-0.004], [-0.03]], 3, axis=1)
+    np.testing.assert_allclose(GAMMA(GAMMA.inverse(target)), target, atol=1e-9)
+    np.testing.assert_array_equal(GAMMA.inverse(np.zeros((1, 3))), np.zeros((1, 3)))
+    small = GAMMA.inverse(np.full((1, 3), RAMP / 2))
+    np.testing.assert_allclose(small[0], zones[:, 1] / 2)  # ramps to the edge, no flip-flop
+    np.testing.assert_allclose(GAMMA.inverse(np.full((1, 3), -RAMP / 2))[0], zones[:, 0] / 2)
+    np.testing.assert_array_equal(GAMMA.inverse(np.array([[1.0, -1.0, np.inf]])), [[1, -1, 1]])
+
+
+def test_characteristic_rows_are_bit_identical_alone_and_in_a_batch() -> None:
+    """Γ and Γ⁻¹ on every branch (retract, ramp either side of 0, extend, the table's knots,
+    beyond its range, NaN) per row: the same bits in a batch as alone."""
+    zones = GAMMA.dead_zone()
+    w = np.array([
+        [0.01, -0.02, 0.03],  # both branches
+        [RAMP, -RAMP, 0.0],  # branch edges, zero
+        [np.nextafter(RAMP, 0), -np.nextafter(RAMP, 0), -0.0],  # just on the ramp
+        [RAMP / 3, -RAMP / 7, 1e-12],
+        [1.0, -1.0, np.inf],  # beyond the table: saturated
+        GAMMA.v[5], GAMMA.v[-5],  # on the knots
+        [np.nan, 0.01, -np.inf],
+        [STANDSTILL, -STANDSTILL, 2 * STANDSTILL],
+    ])
+    u = np.vstack([GAMMA.inverse(w), zones.T, [[np.nan, 2.0, -2.0]]])
+    for f, x in ((GAMMA.inverse, w), (GAMMA, u)):
+        batch = f(x)
+        assert batch.shape == x.shape
+        for i in range(len(x)):
+            assert np.array_equal(f(x[i : i + 1])[0], batch[i], equal_nan=True), (f, i)
+        flipped = f(x[::-1])
+        assert np.array_equal(flipped, batch[::-1], equal_nan=True)
 
 
 def test_cylinder_tdc_is_an_integrator_in_the_gamma_domain() -> None:

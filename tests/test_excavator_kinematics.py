@@ -101,31 +101,41 @@ def test_jacobian_matches_finite_differences(geom: kin.ExcavatorGeometry) -> Non
     np.testing.assert_allclose(kin.jacobian(geom, batch), [kin.jacobian(geom, q) for q in batch])
 
 
+def strokes_at(geom: kin.ExcavatorGeometry, q: np.ndarray) -> np.ndarray:
+    """Strokes [m] of hinge angles q [rad], (n, 3) -> (n, 3)."""
+    return kin.lengths_to_strokes(geom, kin.cylinder_lengths(geom, np.atleast_2d(q)))
+
+
+def achieved(geom: kin.ExcavatorGeometry, q: np.ndarray, ldot: np.ndarray) -> np.ndarray:
+    """Bucket velocity J(q) B(q)^-1 Ldot that set points ldot (n, 3) give at q (n, 3)."""
+    qdot = ldot / kin.length_jacobian(geom, q)
+    return np.einsum("nij,nj->ni", kin.jacobian(geom, q), qdot)
+
+
 def test_joystick_follows_the_command(geom: kin.ExcavatorGeometry, joystick: JoystickLayer) -> None:
     rng = np.random.default_rng(1)
+    q = joint_grid(geom, n=4, inset=0.15)
     command = np.array([0.01, 0.0, 0.0])  # The paper's horizontal bucket motion.
-    for q in joint_grid(geom, n=4, inset=0.15):
-        strokes = kin.lengths_to_strokes(geom, kin.cylinder_lengths(geom, q))
-        for v in (command, rng.uniform(-0.01, 0.01, 3)):
-            ldot, status = joystick.step(strokes, v)
-            assert status == JoystickStatus.OK
-            qdot = ldot / kin.length_jacobian(geom, q)
-            np.testing.assert_allclose(kin.jacobian(geom, q) @ qdot, v, atol=1e-12)
+    q = np.vstack([q, q])
+    v = np.vstack([np.tile(command, (len(q) // 2, 1)), rng.uniform(-0.01, 0.01, (len(q) // 2, 3))])
+    ldot, status = joystick.step(strokes_at(geom, q), v)
+    assert ldot.shape == (len(q), 3) and status.shape == (len(q),) and status.dtype == np.int64
+    np.testing.assert_array_equal(status, JoystickStatus.OK.value)
+    np.testing.assert_allclose(achieved(geom, q, ldot), v, atol=1e-12)
 
 
 def test_speed_limit_scales_all_axes_together(
     geom: kin.ExcavatorGeometry, joystick: JoystickLayer
 ) -> None:
-    q = np.array([0.25, -1.65, -0.6])
-    strokes = kin.lengths_to_strokes(geom, kin.cylinder_lengths(geom, q))
-    command = np.array([0.3, -0.2, 0.5])
-    ldot, status = joystick.step(strokes, command)
-    assert status == JoystickStatus.SCALED
+    q = np.array([[0.25, -1.65, -0.6]])
+    command = np.array([[0.3, -0.2, 0.5]])
+    ldot, status = joystick.step(strokes_at(geom, q), command)
+    assert status[0] == JoystickStatus.SCALED.value
     assert np.max(np.abs(ldot)) == pytest.approx(V_MAX)
-    achieved = kin.jacobian(geom, q) @ (ldot / kin.length_jacobian(geom, q))
-    scale = achieved @ command / (command @ command)
+    tip = achieved(geom, q, ldot)[0]
+    scale = tip @ command[0] / (command[0] @ command[0])
     assert 0.0 < scale < 1.0
-    np.testing.assert_allclose(achieved, scale * command, atol=1e-12)
+    np.testing.assert_allclose(tip, scale * command[0], atol=1e-12)
 
 
 def test_damped_near_a_singularity(geom: kin.ExcavatorGeometry) -> None:
@@ -134,10 +144,9 @@ def test_damped_near_a_singularity(geom: kin.ExcavatorGeometry) -> None:
     layer = JoystickLayer(geom, [[-1.0, 1.0]] * 3, 10.0)
     command = np.array([0.01, 0.0, 0.0])
     q = np.array([0.2, 1e-4 - np.pi, -0.5])
-    strokes = kin.lengths_to_strokes(geom, kin.cylinder_lengths(geom, q))
-    ldot, status = layer.step(strokes, command)
-    assert status == JoystickStatus.DAMPED
-    qdot = ldot / kin.length_jacobian(geom, q)
+    ldot, status = layer.step(strokes_at(geom, q), command[None])
+    assert status[0] == JoystickStatus.DAMPED.value
+    qdot = ldot[0] / kin.length_jacobian(geom, q)
     exact = np.linalg.solve(kin.jacobian(geom, q), command)
     assert np.linalg.norm(qdot) < 0.01 * np.linalg.norm(exact)
     # Damped least squares keeps the part of the command the arm can do: the tip along x.
@@ -147,43 +156,119 @@ def test_damped_near_a_singularity(geom: kin.ExcavatorGeometry) -> None:
 def test_damped_solution_is_the_damped_least_squares(geom: kin.ExcavatorGeometry) -> None:
     sigma0, lam = 1.0, 0.05
     layer = JoystickLayer(geom, geom.stroke_range, 10.0, sigma_threshold=sigma0, max_damping=lam)
-    q = np.array([0.25, -1.65, -0.6])
-    strokes = kin.lengths_to_strokes(geom, kin.cylinder_lengths(geom, q))
-    command = np.array([0.01, 0.005, 0.02])
-    ldot, status = layer.step(strokes, command)
-    assert status == JoystickStatus.DAMPED
+    q = joint_grid(geom, n=3, inset=0.1)
+    command = np.tile([0.01, 0.005, 0.02], (len(q), 1))
+    ldot, status = layer.step(strokes_at(geom, q), command)
+    np.testing.assert_array_equal(status, JoystickStatus.DAMPED.value)
     w = np.diag([1.0, 1.0, geom.link_lengths[2]])
-    jw = w @ kin.jacobian(geom, q)
-    sigma_min = np.linalg.svd(jw, compute_uv=False)[-1]
-    damping = (1 - (sigma_min / sigma0) ** 2) * lam**2
-    expected = jw.T @ np.linalg.solve(jw @ jw.T + damping * np.eye(3), w @ command)
-    np.testing.assert_allclose(ldot / kin.length_jacobian(geom, q), expected, atol=1e-12)
+    for qi, v, li in zip(q, command, ldot, strict=True):
+        jw = w @ kin.jacobian(geom, qi)
+        sigma_min = np.linalg.svd(jw, compute_uv=False)[-1]
+        damping = (1 - (sigma_min / sigma0) ** 2) * lam**2
+        expected = jw.T @ np.linalg.solve(jw @ jw.T + damping * np.eye(3), w @ v)
+        np.testing.assert_allclose(li / kin.length_jacobian(geom, qi), expected, atol=1e-12)
+
+
+def test_damping_starts_where_sigma_min_falls_below_the_threshold(
+    geom: kin.ExcavatorGeometry,
+) -> None:
+    """The cheap bound 2 |det Jw| / ||Jw||_F^2 only decides when to run the SVD: a row is
+    damped exactly when Jw's smallest singular value is below sigma_0 (here mid-range)."""
+    sigma0 = 0.08
+    layer = JoystickLayer(geom, geom.stroke_range, 10.0, sigma_threshold=sigma0)
+    q = joint_grid(geom, n=6, inset=0.05)  # away from the stroke ends
+    ldot, status = layer.step(strokes_at(geom, q), np.tile([0.01, 0.0, 0.0], (len(q), 1)))
+    jw = np.diag([1.0, 1.0, geom.link_lengths[2]]) @ kin.jacobian(geom, q)
+    sigma_min = np.linalg.svd(jw, compute_uv=False)[:, -1]
+    assert 0 < np.sum(sigma_min < sigma0) < len(q)
+    np.testing.assert_array_equal(status == JoystickStatus.DAMPED.value, sigma_min < sigma0)
+    exact = ~(sigma_min < sigma0)
+    tip = achieved(geom, q[exact], ldot[exact])
+    np.testing.assert_allclose(tip, np.broadcast_to([0.01, 0.0, 0.0], tip.shape), atol=1e-12)
 
 
 def test_stroke_end_blocks_motion_into_the_end(
     geom: kin.ExcavatorGeometry, joystick: JoystickLayer
 ) -> None:
-    q = np.array([0.25, -1.65, -0.6])
-    strokes = kin.lengths_to_strokes(geom, kin.cylinder_lengths(geom, q))
-    up = np.array([0.0, 0.01, 0.0])  # Lifting the bucket extends the boom cylinder.
+    strokes = strokes_at(geom, np.array([0.25, -1.65, -0.6]))
+    up = np.array([[0.0, 0.01, 0.0]])  # Lifting the bucket extends the boom cylinder.
     free, _ = joystick.step(strokes, up)
-    assert free[0] > 0.0
+    assert free[0, 0] > 0.0
 
     at_end = strokes.copy()
-    at_end[0] = geom.stroke_range[0, 1]
+    at_end[0, 0] = geom.stroke_range[0, 1]
     ldot, status = joystick.step(at_end, up)
-    assert status == JoystickStatus.STROKE_END
+    assert status[0] == JoystickStatus.STROKE_END.value
     np.testing.assert_array_equal(ldot, 0.0)  # The whole arm stops, on its path.
     away, status = joystick.step(at_end, -up)
-    assert status == JoystickStatus.OK and away[0] < 0.0
+    assert status[0] == JoystickStatus.OK.value and away[0, 0] < 0.0
 
     in_margin = strokes.copy()
-    in_margin[0] = geom.stroke_range[0, 1] - 0.02 * joystick.end_margin
+    in_margin[0, 0] = geom.stroke_range[0, 1] - 0.02 * joystick.end_margin
     ldot, status = joystick.step(in_margin, up)
-    assert status == JoystickStatus.STROKE_END
-    assert ldot[0] == pytest.approx(0.02 * V_MAX)  # Slowed linearly towards the end.
+    assert status[0] == JoystickStatus.STROKE_END.value
+    assert ldot[0, 0] == pytest.approx(0.02 * V_MAX)  # Slowed linearly towards the end.
     unscaled, _ = JoystickLayer(geom, geom.stroke_range, 10.0).step(in_margin, up)
     np.testing.assert_allclose(np.cross(ldot, unscaled), 0.0, atol=1e-15)
+
+
+def test_joystick_rejects_bad_shapes(joystick: JoystickLayer) -> None:
+    with pytest.raises(ValueError, match=r"expected \(n, 3\) each"):
+        joystick.step(np.zeros(3), np.zeros(3))
+    with pytest.raises(ValueError, match=r"expected \(n, 3\) each"):
+        joystick.step(np.zeros((2, 3)), np.zeros((1, 3)))
+
+
+@pytest.mark.filterwarnings("error")
+def test_joystick_rows_are_bit_identical_alone_and_in_a_batch(
+    geom: kin.ExcavatorGeometry,
+) -> None:
+    """Every branch in one batch (sigma_0 mid-range, so that some poses of the stroke range
+    are damped): each row equals, bit for bit, the same row stepped alone, in any order and
+    next to NaN and inf rows, without a warning."""
+    sigma0 = 0.07
+    layer = JoystickLayer(geom, geom.stroke_range, V_MAX, sigma_threshold=sigma0)
+    poses = np.array([[0.3, -2.0, -1.2], [-0.2, -1.1, -0.5], [-0.01, -2.39, -0.64]])
+    jw = np.diag([1.0, 1.0, geom.link_lengths[2]]) @ kin.jacobian(geom, poses)
+    sigma_min = np.linalg.svd(jw, compute_uv=False)[:, -1]
+    bound = 2 * np.abs(np.linalg.det(jw)) / np.sum(jw**2, axis=(1, 2))
+    # well-conditioned (no SVD), damped, and an SVD that finds no damping needed
+    assert bound[0] >= sigma0 and sigma_min[1] < sigma0 and bound[2] < sigma0 <= sigma_min[2]
+    ok, folded, checked = strokes_at(geom, poses)
+    low, high = geom.stroke_range.T
+    rows = [  # (strokes, command, expected status)
+        (ok, [0.01, 0.0, 0.0], 0),  # nothing to do
+        (folded, [0.01, 0.0, 0.0], 1),  # damped
+        (checked, [0.01, 0.0, 0.0], 0),
+        (folded, [0.3, 0.1, 0.0], 1 | 2),  # damped and scaled
+        (ok, [0.3, -0.2, 0.5], 2),  # speed-scaled
+        (np.where([True, False, False], high, ok), [0.0, 0.01, 0.0], 4),  # at the end
+        (np.where([True, False, False], high - 1e-4, ok), [0.0, 0.01, 0.0], 4),  # in margin
+        (np.where([True, False, False], high - 1e-4, ok), [0.0, 0.5, 0.0], 2 | 4),
+        (np.where([True, False, False], high, ok), [0.0, -0.01, 0.0], 0),  # backs off
+        (np.where([True, False, False], high + 1e-3, ok), [0.0, 0.01, 0.0], 4),  # beyond
+        (np.where([False, True, False], low, ok), [0.0, 0.0, 0.0], None),  # standing at an end
+        (np.where([False, False, True], low - 0.5, ok), [0.01, 0.0, 0.0], None),  # arccos clip
+        (ok, [np.nan, 0.0, 0.0], 0),
+        (np.array([np.nan, 0.02, 0.03]), [0.01, 0.0, 0.0], 0),
+        (ok, [np.inf, 0.0, 0.0], None),
+        (np.array([np.inf, 0.02, 0.03]), [0.01, 0.0, 0.0], None),
+    ]
+    strokes = np.array([r[0] for r in rows], dtype=float)
+    command = np.array([r[1] for r in rows], dtype=float)
+    ldot, status = layer.step(strokes, command)
+    for i, (_, _, expected) in enumerate(rows):
+        if expected is not None:
+            assert status[i] == expected, i
+    np.testing.assert_array_equal(ldot[10], 0.0)
+    assert np.all(np.isnan(ldot[-4:-2])) and not np.any(np.isnan(ldot[:-4]))
+    for order in (np.arange(len(rows)), np.random.default_rng(0).permutation(len(rows))):
+        batch, flags = layer.step(strokes[order], command[order])
+        for j, i in enumerate(order):
+            alone, flag = layer.step(strokes[i : i + 1], command[i : i + 1])
+            assert np.array_equal(alone[0], ldot[i], equal_nan=True), i
+            assert np.array_equal(batch[j], ldot[i], equal_nan=True), i
+            assert flag[0] == status[i] == flags[j], i
 
 
 @pytest.mark.parametrize(

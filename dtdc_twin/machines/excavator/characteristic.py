@@ -9,7 +9,6 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -28,6 +27,8 @@ STANDSTILL = 1e-4
 #: |w| [m/s] over which `inverse` ramps from 0 to the dead zone's edge, so that a loop
 #: asking for about nothing does not flip the spool from edge to edge every sample.
 RAMP = 5e-4
+# the same as (1, 1) arrays, which numpy broadcasts faster than Python floats
+_RAMP, _ZERO = np.full((1, 1), RAMP), np.zeros((1, 1))
 
 
 @dataclass(frozen=True)
@@ -41,8 +42,10 @@ class ValveCharacteristic:
 
     u: Vector
     v: Vector
-    _zones: Vector = field(init=False, repr=False, compare=False)
-    _branches: tuple[Any, ...] = field(init=False, repr=False, compare=False)
+    _columns: tuple[Vector, ...] = field(init=False, repr=False, compare=False)
+    _branches: tuple[tuple[Vector, Vector], ...] = field(init=False, repr=False,
+                                                         compare=False)
+    _ramp: tuple[Vector, Vector] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.u.ndim != 1 or self.v.shape != (self.u.size, 3) or self.u.size < 3:
@@ -62,13 +65,23 @@ class ValveCharacteristic:
             a.setflags(write=False)
         object.__setattr__(self, "v", monotone)
         zones = self.dead_zone()
-        object.__setattr__(self, "_zones", zones)
-        # per cylinder, the (v, u) tables of the retract and extend branches, for `inverse`
+        # per cylinder, contiguous copies of the tables np.interp works on: Γ_i's column,
+        # and for `inverse` the (v, u) table of the retract branch (u <= u_low) followed by
+        # the extend branch (u >= u_high), the dead zone left out. Every v of the retract
+        # branch is <= STANDSTILL < RAMP and every v of the extend one >= −STANDSTILL >
+        # −RAMP, so on w >= RAMP (w <= −RAMP) the joined table interpolates exactly as the
+        # extend (retract) branch alone: np.interp takes the last knot <= w.
+        columns = tuple(np.ascontiguousarray(monotone[:, i]) for i in range(3))
         branches = tuple(
-            ((monotone[self.u <= low, i], self.u[self.u <= low]),
-             (monotone[self.u >= high, i], self.u[self.u >= high]))
+            (np.concatenate([monotone[self.u <= low, i], monotone[self.u >= high, i]]),
+             np.concatenate([self.u[self.u <= low], self.u[self.u >= high]]))
             for i, (low, high) in enumerate(zones))
+        for a in (*columns, *(t for pair in branches for t in pair)):
+            a.setflags(write=False)
+        object.__setattr__(self, "_columns", columns)
         object.__setattr__(self, "_branches", branches)
+        # the ramp's end points, u = zone edge at w = ±RAMP, (1, 3) each
+        object.__setattr__(self, "_ramp", (zones[None, :, 1].copy(), -zones[None, :, 0]))
 
     @property
     def v_min(self) -> Vector:
@@ -89,23 +102,27 @@ class ValveCharacteristic:
         return out
 
     def __call__(self, u: Vector) -> Vector:
-        """Γ(u) [m/s], (3,), for commands u (3,)."""
-        return np.array([np.interp(u[i], self.u, self.v[:, i]) for i in range(3)])
+        """Γ(u) [m/s], (n, 3), for commands u [-], (n, 3)."""
+        out = np.empty(u.shape)
+        for i, column in enumerate(self._columns):
+            out[:, i] = np.interp(u[:, i], self.u, column)
+        return out
 
     def inverse(self, w: Vector) -> Vector:
-        """A command u with Γ(u) = w, (3,), across the dead zone: a w > RAMP starts at the
-        dead zone's upper edge, a w < −RAMP at its lower edge; in between u ramps linearly
-        through 0 (Γ = 0 there); beyond the table's range it saturates at ±1."""
-        u = np.zeros(3)
-        for i, wi in enumerate(w.tolist()):
-            if wi >= RAMP:
-                u[i] = np.interp(wi, *self._branches[i][1])
-            elif wi <= -RAMP:
-                u[i] = np.interp(wi, *self._branches[i][0])
-            else:
-                low, high = self._zones[i]
-                u[i] = (high if wi > 0 else -low) * wi / RAMP
-        return u
+        """A command u with Γ(u) = w, (n, 3), for velocities w [m/s], (n, 3), across the
+        dead zone: a w ≥ RAMP starts at the dead zone's upper edge, a w ≤ −RAMP at its lower
+        edge; in between u ramps linearly through 0 (Γ = 0 there); beyond the table's range
+        it saturates at ±1. NaN gives NaN."""
+        branch = np.empty(w.shape)
+        for i, (v, u) in enumerate(self._branches):
+            branch[:, i] = np.interp(w[:, i], v, u)
+        on_ramp = np.abs(w) < _RAMP
+        if not on_ramp.any():
+            return branch
+        high, minus_low = self._ramp
+        ramp = np.where(w > _ZERO, high, minus_low) * w / _RAMP
+        out: Vector = np.where(on_ramp, ramp, branch)
+        return out
 
     def save(self, path: str | Path) -> None:
         with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
