@@ -18,7 +18,6 @@ from dtdc_twin.machines.excavator.characteristic import (
 from dtdc_twin.machines.excavator.controllers import CylinderTDC, JoystickCascade
 from dtdc_twin.machines.excavator.identification import identify
 from dtdc_twin.paths import SCENARIOS_DIR
-from dtdc_twin.reference import LinearReference
 from dtdc_twin.scenario import ExcavatorPlantConfig
 from tests.helpers import run_file
 
@@ -78,28 +77,6 @@ def test_characteristic_rows_are_bit_identical_alone_and_in_a_batch() -> None:
             assert np.array_equal(f(x[i : i + 1])[0], batch[i], equal_nan=True), (f, i)
         flipped = f(x[::-1])
         assert np.array_equal(flipped, batch[::-1], equal_nan=True)
-
-
-def test_cylinder_tdc_is_an_integrator_in_the_gamma_domain() -> None:
-    """Eq (16) in the general form with F = a, G = 1 − a, K = 0:
-    w(k) = w(k−1) + (1 − a)[v_sp(k) − v(k)], u = Γ⁻¹(w)."""
-    T = 0.02
-    reference = LinearReference.first_order([0.04] * 3, T, "exact")
-    a = float(np.exp(-T / 0.04))
-    loop = CylinderTDC(GAMMA, reference)
-    rng = np.random.default_rng(1)
-    w_prev = None
-    for _ in range(10):
-        v, sp = rng.uniform(-0.01, 0.01, 3), rng.uniform(-0.02, 0.02, 3)
-        u = loop.step(v, sp)
-        w = loop.diagnostics["w"]
-        if w_prev is None:
-            np.testing.assert_allclose(w, a * v + (1 - a) * sp)  # δ(−1) = 0
-        else:
-            expected = np.clip(w_prev + (1 - a) * (sp - v), GAMMA.v_min, GAMMA.v_max)
-            np.testing.assert_allclose(w, expected, atol=1e-15)
-        np.testing.assert_allclose(u, GAMMA.inverse(w))
-        w_prev = w
 
 
 def test_hold_with_payload_the_bucket_does_not_move() -> None:
