@@ -52,10 +52,15 @@ def velocity_design_model(characteristic: ValveCharacteristic,
     B, B_pinv = np.eye(3) / period, period * np.eye(3)
 
     def stacked(matrix: Vector) -> Callable[[Vector], Vector]:
+        """x (n, 3) → matrix for each row, (n, 3, 3): a read-only view, kept for the last n."""
+        cache: dict[int, Vector] = {}
+
         def of(x: Vector) -> Vector:
-            out = np.empty((x.shape[0], 3, 3))
-            out[:] = matrix
-            return out
+            n = x.shape[0]
+            if n not in cache:
+                cache.clear()
+                cache[n] = np.broadcast_to(matrix, (n, 3, 3))
+            return cache[n]
         return of
 
     return ControlAffineModel(f=lambda x: -x / period, B=stacked(B), pinv=stacked(B_pinv),
