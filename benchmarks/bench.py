@@ -26,7 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -209,7 +209,7 @@ class _Loop:
 
     def __init__(self, cascade: JoystickCascade) -> None:
         self.loop, self.period = cascade.loop, cascade.period
-        self.channels: dict[str, tuple[str, ...]] = {}
+        self.channels: Mapping[str, tuple[str, ...]] = {}
 
     def reset(self, n: int) -> None:
         self.loop.reset(n)

@@ -7,18 +7,19 @@ import numpy as np
 import pytest
 
 from dtdc_twin import scenario
-from dtdc_twin.assemble import assemble, build_excavator
+from dtdc_twin.assemble import assemble
 from dtdc_twin.errors import ScenarioError
+from dtdc_twin.machines.excavator import build_plant
 from dtdc_twin.machines.excavator.characteristic import (
     RAMP,
     SHIPPED,
     STANDSTILL,
     ValveCharacteristic,
 )
+from dtdc_twin.machines.excavator.config import ExcavatorPlantConfig
 from dtdc_twin.machines.excavator.controllers import CylinderTDC, JoystickCascade
 from dtdc_twin.machines.excavator.identification import identify
 from dtdc_twin.paths import SCENARIOS_DIR
-from dtdc_twin.scenario import ExcavatorPlantConfig
 from tests.helpers import run_file
 
 EXCAVATOR = SCENARIOS_DIR / "excavator"
@@ -37,7 +38,8 @@ def test_shipped_characteristic_is_what_identify_measures() -> None:
     sc = scenario.load(EXCAVATOR / "hold_payload.yaml", ["plant.payload_mass=0"])
     assert isinstance(sc.plant, ExcavatorPlantConfig)
     config = sc.plant
-    fresh = identify(lambda: build_excavator(config, sc.period, None, "test"), sc.period)
+    fresh = identify(lambda n: build_plant([config] * n, sc.period, None, ["test"] * n),
+                     sc.period)
     np.testing.assert_allclose(fresh.u, GAMMA.u)
     np.testing.assert_allclose(fresh.v, GAMMA.v, atol=1e-8)
 
@@ -128,12 +130,11 @@ def test_controller_is_the_two_stage_cascade_on_strokes_only() -> None:
     ("plant.hydraulics={pump_flw: 1e-5}", r"plant\.hydraulics\.pump_flw: unknown key in "
      r"plant\.hydraulics \(allowed: bore, bypass_area"),
     ("plant.hydraulics={pump_flow: -1}", r"plant\.hydraulics: pump_flow must be positive"),
-    ("plant.hydraulic_substeps=3", r"plant\.hydraulic_substeps: hydraulic substeps 3 must "
-     r"divide the 20 physics steps of a period"),
+    ("plant.hydraulic_substeps=3", r"--set plant\.hydraulic_substeps=3: "
+     r"plant\.hydraulic_substeps: 3 updates per period must divide the 20 physics steps of "
+     r"a period"),
     ("controller.characteristic=nowhere.csv", r"controller\.characteristic: nowhere\.csv: "
      r"not a valve characteristic table"),
-    ("controller={kind: pid, kp: 1}", r"controller\.kind: 'pid' is not available for plant "
-     r"excavator \(allowed: dt_tdc, valve_pi\)"),
     ("reference.time_constant=[0.04, 0.04, 0.1]", r"--set reference\.time_constant=\[0\.04, "
      r"0\.04, 0\.1\]: reference\.time_constant: the excavator's bucket and cylinder velocity "
      r"dynamics share one time constant \(allowed: a scalar\)"),
@@ -146,8 +147,13 @@ def test_bad_excavator_input(override: str, message: str) -> None:
         assemble(sc, "levelling.yaml")
 
 
+def test_controllers_of_other_machines_are_refused() -> None:
+    with pytest.raises(ScenarioError, match=r"controller\.kind: unknown kind 'pid' "
+                       r"\(allowed: dt_tdc, valve_pi\)"):
+        scenario.load(EXCAVATOR / "levelling_dt_tdc_0kg.yaml", ["controller={kind: pid, kp: 1}"])
+
+
 def test_joystick_section_is_refused_elsewhere() -> None:
     path = SCENARIOS_DIR / "first_order" / "fig2_dt_tdc_T004.yaml"
-    sc = scenario.load(path, ["joystick={max_cylinder_speed: 0.02}"])
-    with pytest.raises(ScenarioError, match=r"joystick: only the excavator has a joystick"):
-        assemble(sc, str(path))
+    with pytest.raises(ScenarioError, match=r"joystick: unknown key \(allowed: name, "):
+        scenario.load(path, ["joystick={max_cylinder_speed: 0.02}"])
