@@ -244,7 +244,7 @@ def monte_carlo(name: str, keys: dict[str, tuple[Any, Any]], runs: int,
     base = scenario.load(path)
     rng = np.random.default_rng(0)
     scenarios: list[ScenarioBase] = [
-        scenario.with_overrides(base, [f"{k}={rng.uniform(lo, hi).tolist()!r}"
+        scenario.with_overrides(base, [f"{k}={np.asarray(rng.uniform(lo, hi)).tolist()!r}"
                                        for k, (lo, hi) in keys.items()] + [f"seed={i}"],
                                 "bench") for i in range(runs)]
     start = time.perf_counter()

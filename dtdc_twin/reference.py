@@ -18,6 +18,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
+from dtdc_twin.rows import rows_times
+
 Discretization = Literal["exact", "euler"]
 
 
@@ -99,12 +101,6 @@ class LinearReference:
         x = np.empty((*lead, r.shape[-2], self.n_states))
         x[..., 0, :] = x0
         for k in range(r.shape[-2] - 1):
-            x[..., k + 1, :] = apply(self.F, x[..., k, :]) + apply(self.G, r[..., k, :])
+            x[..., k + 1, :] = rows_times(self.F, x[..., k, :]) + rows_times(self.G, r[..., k, :])
         return x
 
-
-def apply(M: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """M x for each row of x: (a, b) and (…, b) → (…, a). A stacked product, so that a row's
-    result does not depend on how many rows there are (a 2-D ``x @ M.T`` goes through BLAS
-    kernels whose rounding depends on the number of rows)."""
-    return np.matmul(M, x[..., None])[..., 0]

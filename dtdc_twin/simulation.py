@@ -21,6 +21,7 @@ from dtdc_twin.controllers.base import Controller
 from dtdc_twin.errors import DtdcError
 from dtdc_twin.plant import Plant, Vector
 from dtdc_twin.reference import LinearReference
+from dtdc_twin.rows import rows_times
 from dtdc_twin.sensors import SampledSensors
 from dtdc_twin.trajectory import Analysis, Series, Trajectory
 
@@ -284,7 +285,7 @@ def run(simulation: Simulation, poses: bool = False) -> Trajectory:
 
 def _output(reference: LinearReference, states: Vector) -> Vector:
     """The tracked outputs C x_d of reference states (n, N + 1, ns): (n, N + 1, m)."""
-    return np.matmul(reference.C, states[..., None])[..., 0]
+    return rows_times(reference.C, states)
 
 
 def _state_names(tracked: tuple[str, ...], n: int) -> tuple[str, ...]:

@@ -20,6 +20,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from dtdc_twin.rows import rows_times
+
 Vector = NDArray[np.float64]
 Matrix = NDArray[np.float64]
 
@@ -53,16 +55,6 @@ class Controller(Protocol):
         if there are none.
         """
         ...
-
-
-def rows_times(M: Matrix, x: Vector) -> Vector:
-    """M x per row: (a, b) or (n, a, b) times x (n, b) → (n, a).
-
-    A stacked matmul (one small product per row, the same kernel whatever n), never one
-    BLAS product over the whole batch, whose summation order may depend on n.
-    """
-    out: Vector = np.matmul(M, x[:, :, None])[:, :, 0]
-    return out
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,9 @@ from types import MappingProxyType
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dtdc_twin.controllers.base import ControlAffineModel, Controller, Matrix, Vector, rows_times
+from dtdc_twin.controllers.base import ControlAffineModel, Controller, Matrix, Vector
 from dtdc_twin.reference import LinearReference
+from dtdc_twin.rows import rows_times
 
 
 class DiscreteTDC:

@@ -8,8 +8,9 @@ from typing import Literal
 
 import numpy as np
 
-from dtdc_twin.controllers.base import ControlAffineModel, Vector, rows_times
+from dtdc_twin.controllers.base import ControlAffineModel, Vector
 from dtdc_twin.reference import LinearReference
+from dtdc_twin.rows import rows_times
 
 
 class TimeDelayControl:

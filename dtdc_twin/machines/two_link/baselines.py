@@ -15,9 +15,10 @@ from types import MappingProxyType
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dtdc_twin.controllers.base import Vector, rows_times, saturate_with_antiwindup
+from dtdc_twin.controllers.base import Vector, saturate_with_antiwindup
 from dtdc_twin.machines.two_link.point_mass import PointMassArm
 from dtdc_twin.reference import LinearReference
+from dtdc_twin.rows import rows_times
 
 
 class _ReferenceFollower:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from dtdc_twin.controllers.base import ControlAffineModel, Vector, rows_times
+from dtdc_twin.controllers.base import ControlAffineModel, Vector
 from dtdc_twin.machines.two_link.point_mass import PointMassArm
+from dtdc_twin.rows import rows_times
 
 
 def manipulator_design_model(arm: PointMassArm, u_min: Vector | None = None,

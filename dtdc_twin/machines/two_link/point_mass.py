@@ -26,8 +26,8 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from dtdc_twin.controllers.base import rows_times
 from dtdc_twin.machines.two_link import names
+from dtdc_twin.rows import rows_times
 
 GRAVITY = 9.81
 """Gravitational acceleration [m/s²] (MuJoCo's default, as in `arm.xml`)."""
