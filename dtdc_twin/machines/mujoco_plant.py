@@ -122,6 +122,7 @@ class MujocoPlant:
         self.step_count = 0
         self.chunk_time = 0.0
         self._pending = [list(e) for e in self.events]
+        self._any_pending = any(self._pending)
         self._apply_due_events(0)
         self._filtered = self._raw_measurement()
 
@@ -155,6 +156,8 @@ class MujocoPlant:
 
     def _event_steps(self, start: int, stop: int) -> list[int]:
         """The physics steps in (start, stop] where a pending event falls, and stop."""
+        if not self._any_pending:
+            return [stop]
         dt = self.model.opt.timestep
         cuts = {round(e.time / dt) for pending in self._pending for e in pending}
         return sorted({c for c in cuts if start < c < stop} | {stop})
@@ -162,11 +165,14 @@ class MujocoPlant:
     def _apply_due_events(self, step: int) -> None:
         """Apply the events whose time falls at or before physics step `step`; the changed
         simulations' derived quantities are recomputed."""
+        if not self._any_pending:
+            return
         dt, changed = self.model.opt.timestep, []
         for i, pending in enumerate(self._pending):
             while pending and round(pending[0].time / dt) <= step:
                 pending.pop(0).apply(self.batch, i)
                 changed.append(i)
+        self._any_pending = any(self._pending)
         if changed:
             self.batch.forward(ids=np.array(changed))
 
