@@ -12,13 +12,15 @@ import numpy as np
 from dtdc_twin.config import (
     ContinuousTDCConfig,
     DiscreteTDCConfig,
+    ErrorFeedback,
     FirstOrderReferenceConfig,
     NaiveTDCConfig,
     ScenarioBase,
     SecondOrderReferenceConfig,
 )
-from dtdc_twin.controllers.base import ControlAffineModel, Controller
+from dtdc_twin.controllers.base import ControlAffineModel, Controller, Matrix
 from dtdc_twin.controllers.dt_tdc import DiscreteTDC, FiniteDifferenceState
+from dtdc_twin.controllers.error_design import acting_gain, input_range, place_error_poles
 from dtdc_twin.controllers.tdc import TimeDelayControl
 from dtdc_twin.errors import ParameterError, ScenarioError
 from dtdc_twin.reference import LinearReference
@@ -46,20 +48,56 @@ def reference(scenario: ScenarioBase, n_channels: int, source: str) -> LinearRef
     return LinearReference.second_order(wn, zeta, scenario.period, config.discretization)
 
 
-def tdc(config: DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig,
-        model: ControlAffineModel, reference: LinearReference, n_measured: int,
-        period: float, source: str) -> Controller:
-    """The shared TDC laws: DT-TDC on the full state (from finite differences when only
-    positions are measured), the continuous TDC or its naive discretization."""
-    n = reference.n_states
-    if isinstance(config, DiscreteTDCConfig):
+def error_gain(config: ErrorFeedback, model: ControlAffineModel, reference: LinearReference,
+               finite_difference: bool, channels: Sequence[str], source: str) -> Matrix:
+    """The DT-TDC's K from a controller section: its `gain` (checked to lie in range(B)),
+    or placed from `error_poles` / `error_bandwidth` (`controllers.error_design`) on the
+    closed loop the controller has (velocities from differences when `finite_difference`).
+    `channels` name the tracked quantities."""
+    n, m = reference.n_states, reference.n_inputs
+    basis = input_range(model, n)
+    poles: list[list[float]]
+    if config.error_bandwidth is not None:
+        omega = per_channel(config.error_bandwidth, m, "controller.error_bandwidth", source)
+        poles, key = [[float(np.exp(-w * reference.period))] * (n // m) for w in omega], (
+            "controller.error_bandwidth")
+    elif config.error_poles is not None:
+        nested = [list(p) for p in config.error_poles if isinstance(p, tuple)]
+        flat = [float(p) for p in config.error_poles if not isinstance(p, tuple)]
+        poles = nested or [flat] * m
+        key = "controller.error_poles"
+    else:
         gain = np.asarray(config.gain, dtype=float)
         gain = gain * np.eye(n) if gain.ndim == 0 else gain
         if gain.shape != (n, n):
-            raise ScenarioError(source, "controller.gain",
-                                f"must be a scalar or a {n}x{n} matrix, got shape {gain.shape}")
+            raise ScenarioError(source, "controller.gain", f"must be a scalar or a {n}x{n} "
+                                f"matrix, got shape {gain.shape}")
+        with keyed([source], {"gain": "controller.gain"}):
+            return acting_gain(gain, basis, _state_names(channels, n))
+    with keyed([source], {"error_poles": key}):
+        return place_error_poles(reference, basis, poles, finite_difference, channels)
+
+
+def _state_names(channels: Sequence[str], n: int) -> list[str]:
+    """Names of the n reference states: the channels, then their rates."""
+    if n == len(channels):
+        return list(channels)
+    return [*channels, *(f"{c}_dot" for c in channels)] if n == 2 * len(channels) else [
+        f"x{i + 1}" for i in range(n)]
+
+
+def tdc(config: DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig,
+        model: ControlAffineModel, reference: LinearReference, n_measured: int,
+        period: float, channels: Sequence[str], source: str) -> Controller:
+    """The shared TDC laws: DT-TDC on the full state (from finite differences when only
+    positions are measured) with its designed or given K, the continuous TDC or its naive
+    discretization. `channels` name the tracked quantities."""
+    n = reference.n_states
+    if isinstance(config, DiscreteTDCConfig):
+        finite_difference = n != n_measured
+        gain = error_gain(config, model, reference, finite_difference, channels, source)
         inner = DiscreteTDC(model, reference, gain)
-        return inner if n == n_measured else FiniteDifferenceState(inner)
+        return FiniteDifferenceState(inner) if finite_difference else inner
     delay = round(config.delay / period) if isinstance(config, ContinuousTDCConfig) else 1
     derivative: Literal["forward", "backward"] = (
         "forward" if isinstance(config, ContinuousTDCConfig) else "backward")

@@ -49,11 +49,41 @@ def all_positive(v: FloatOrList) -> FloatOrList:
 # --- the shared control laws ---------------------------------------------------------------
 
 
-class DiscreteTDCConfig(Strict):
-    """The paper's DT-TDC, eqs (2)–(6); `gain` is K: a scalar (K = k·I) or an n×n matrix."""
+class ErrorFeedback(Strict):
+    """The error feedback K of the DT-TDC (eq 6), at most one of:
+
+    gain: K itself, a scalar (K = k·I) or an n×n matrix; it must lie in range(B), the only
+      part of K that acts (refused otherwise).
+    error_poles: the discrete poles of the error dynamics per channel, K computed from them
+      (inside range(B)): one list for every channel, or one list per channel; as many poles
+      as a channel has error states (1 for a first-order reference, 2 for a second-order).
+    error_bandwidth: a continuous bandwidth ω [rad/s] (scalar or per channel): every error
+      pole of the channel at z = e^(−ωT).
+    """
+
+    gain: float | tuple[tuple[float, ...], ...] = 0.0
+    error_poles: tuple[float, ...] | tuple[tuple[float, ...], ...] | None = None
+    error_bandwidth: FloatOrList | None = None
+
+    @field_validator("error_bandwidth")
+    @classmethod
+    def _positive(cls, v: FloatOrList | None) -> FloatOrList | None:
+        return None if v is None else all_positive(v)
+
+    @model_validator(mode="after")
+    def _one_design(self) -> ErrorFeedback:
+        given = [k for k, v in (("gain", self.gain != 0.0), ("error_poles", self.error_poles),
+                                ("error_bandwidth", self.error_bandwidth)) if v]
+        if len(given) > 1:
+            raise KeyedError(f"controller.{given[1]}", f"give one of gain, error_poles, "
+                             f"error_bandwidth (got {' and '.join(given)})")
+        return self
+
+
+class DiscreteTDCConfig(ErrorFeedback):
+    """The paper's DT-TDC, eqs (2)–(6), with its error feedback K (K = 0: the paper's)."""
 
     kind: Literal["dt_tdc"]
-    gain: float | tuple[tuple[float, ...], ...] = 0.0
 
 
 class ContinuousTDCConfig(Strict):

@@ -182,7 +182,8 @@ def test_discrete_tdc_rows_are_independent(pinv: bool) -> None:
     rng = np.random.default_rng(7)
     ref = LinearReference.second_order([2.0, 3.0], [0.9, 1.2], period=0.02,
                                        discretization="exact")
-    gain = -0.05 * np.eye(4)
+    gain = np.zeros((4, 4))
+    gain[2:] = -0.05 * np.eye(4)[2:]  # inside range(B): the velocity rows
     ctrl = DiscreteTDC(_nonlinear_model(pinv), ref, gain)
     y = _measurements(rng, (25, 6, 4))
     r = rng.normal(size=(25, 6, 2))

@@ -26,7 +26,7 @@ def test_every_shipped_scenario_loads_and_assembles(path: Path) -> None:
 @pytest.mark.parametrize(("override", "expected"), [
     ("controller.gian=1",
      "--set controller.gian=1: controller.gian: unknown key in controller "
-     "(allowed: kind, gain)"),
+     "(allowed: gain, error_poles, error_bandwidth, kind)"),
     ("colour=red", "--set colour=red: colour: unknown key (allowed: name, description, "
      "plant, controller, reference, inputs, period, duration, sensors, metrics, "
      "uncertainty, seed)"),
@@ -77,9 +77,9 @@ def test_a_combination_the_machine_cannot_run_cannot_be_written() -> None:
     excavator = SCENARIOS_DIR / "excavator" / "levelling_dt_tdc_0kg.yaml"
     with pytest.raises(ScenarioError, match=r"joystick\.max_cylinder_speed: must be positive"):
         scenario.load(excavator, ["joystick={max_cylinder_speed: -1}"])
-    with pytest.raises(ScenarioError, match=r"controller\.gain: unknown key in controller "
-                       r"\(allowed: kind, characteristic\)"):
-        scenario.load(excavator, ["controller.gain=0.5"])
+    with pytest.raises(ScenarioError, match=r"controller\.kp: unknown key in controller "
+                       r"\(allowed: gain, error_poles, error_bandwidth, kind, characteristic\)"):
+        scenario.load(excavator, ["controller.kp=0.5"])
     with pytest.raises(ScenarioError, match=r"reference\.kind: unknown kind 'second_order' "
                        r"\(allowed: first_order\)"):
         scenario.load(excavator, ["reference={kind: second_order, natural_frequency: 1, "

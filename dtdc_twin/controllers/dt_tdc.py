@@ -9,6 +9,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dtdc_twin.controllers.base import ControlAffineModel, Controller, Matrix, Vector
+from dtdc_twin.controllers.error_design import acting_gain, input_range
+from dtdc_twin.errors import ParameterError
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.rows import rows_times
 
@@ -30,6 +32,11 @@ class DiscreteTDC:
     so that e(k+1) = (F + K) e(k) + ε(k), ε from the part of ρ outside range(B) and from
     T·BB⁺(δ(k) − δ(k−1)). At the first sample δ(−1) = 0 and x_d(0) = x(0) (assumed).
 
+    Only the part of K inside range(B) can act: B⁺K = B⁺PK with P = BB⁺, so the rows of the
+    error outside range(B) keep the design model's own dynamics whatever K says. A K with a
+    part outside range(B) (taken at x = 0, assumed the same everywhere) is refused, not
+    silently cut; `controllers.error_design` computes a K from the poles wanted.
+
     Steps n simulations at once (rows of x, r, u); they share K, F, G and the model. The
     bracket of eq 6 over T and the next x_d come from one product per row,
 
@@ -39,7 +46,11 @@ class DiscreteTDC:
     Args:
       model: the a-priori design model (f, B, optional closed-form B⁺ and input bounds).
       reference: the desired dynamics (F, G) at the control period T.
-      gain: the error feedback K, (nx, nx); zero by default (allowed when F is stable).
+      gain: the error feedback K, (nx, nx), inside range(B); zero by default (allowed when
+        F is stable).
+
+    Raises:
+      ParameterError: on ``gain``, of the wrong shape or with a part outside range(B).
     """
 
     channels: Mapping[str, tuple[str, ...]] = MappingProxyType({})
@@ -51,9 +62,11 @@ class DiscreteTDC:
         self.model = model
         self.reference = reference
         self.period = reference.period
-        self.gain: Matrix = np.zeros((nx, nx)) if gain is None else np.asarray(gain, float)
-        if self.gain.shape != (nx, nx):
-            raise ValueError(f"gain must be ({nx}, {nx}), got {self.gain.shape}")
+        K = np.zeros((nx, nx)) if gain is None else np.asarray(gain, float)
+        if K.shape != (nx, nx):
+            raise ParameterError("gain", f"must be ({nx}, {nx}), got {K.shape}")
+        self.gain: Matrix = acting_gain(K, input_range(model, nx),
+                                        [f"x{i + 1}" for i in range(nx)])
         F, G, K, T = reference.F, reference.G, self.gain, self.period
         self._law = np.block([[(F - np.eye(nx) + K) / T, -K / T, G / T],
                               [np.zeros((nx, nx)), F, G]])

@@ -19,10 +19,12 @@ from dtdc_twin.machines.excavator.config import (
     ExcavatorScenario,
 )
 from dtdc_twin.machines.excavator.controllers import (
+    CYLINDERS,
     CylinderTDC,
     JoystickCascade,
     ValvePI,
     VelocityLoop,
+    velocity_design_model,
 )
 from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
 from dtdc_twin.machines.excavator.joystick import JoystickLayer
@@ -100,7 +102,10 @@ def _controller(scenario: ExcavatorScenario, plant: ExcavatorPlant,
         max_damping=joystick_config.max_damping, end_margin=joystick_config.end_margin)
     loop: VelocityLoop
     if isinstance(config, CylinderTDCConfig):
-        loop = CylinderTDC(characteristic, reference)
+        gain = building.error_gain(
+            config, velocity_design_model(characteristic, scenario.period), reference,
+            False, CYLINDERS, source)
+        loop = CylinderTDC(characteristic, reference, gain)
     else:
         kp = building.per_channel(config.kp, 3, "controller.kp", source)
         ki = building.per_channel(config.ki, 3, "controller.ki", source)

@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from pydantic import Field, field_validator
 
 from dtdc_twin.config import (
+    ErrorFeedback,
     FirstOrderReferenceConfig,
     FloatOrList,
     PositiveFloat,
@@ -41,9 +42,11 @@ class ExcavatorPlantConfig(Strict):
     tip_force: TipForceConfig | None = None
 
 
-class CylinderTDCConfig(Strict):
+class CylinderTDCConfig(ErrorFeedback):
     """The paper's eq (16) per cylinder, on the identified valve characteristic Γ
-    (`characteristic`: its CSV table; default the shipped one)."""
+    (`characteristic`: its CSV table; default the shipped one), with the error feedback K
+    on the cylinder velocity errors (K = 0: the paper's; `error_poles`: one pole per
+    cylinder)."""
 
     kind: Literal["dt_tdc"]
     characteristic: str | None = None

@@ -71,27 +71,31 @@ class CylinderTDC:
     """The paper's eq (16) per cylinder: the general DT-TDC on v(k+1) = Γ(u(k)) + δ(k),
     then u = Γ⁻¹(w) across the dead zone.
 
-    With a first-order desired velocity dynamics (F = a, G = 1 − a) and K = 0, the general
-    law reduces to an integrator in the Γ domain:
+    With a first-order desired velocity dynamics (F = a, G = 1 − a) the general law
+    reduces to an integrator in the Γ domain:
 
-        T·δ(k−1) = v(k) − w(k−1),   w(k) = a v(k) + (1 − a) v_sp(k) − T·δ(k−1)
-                                          = w(k−1) + (1 − a)[v_sp(k) − v(k)]
+        T·δ(k−1) = v(k) − w(k−1),   w(k) = a v(k) + (1 − a) v_sp(k) − T·δ(k−1) + K e(k)
+                                          = w(k−1) + (1 − a)[v_sp(k) − v(k)] + K e(k)
 
-    w clipped to [Γ(−1), Γ(1)].
+    with e = v − v_d the error against the desired velocity; w clipped to [Γ(−1), Γ(1)].
+    The error dynamics are e(k+1) = (a + K) e(k) + ε(k): B = I/T reaches every cylinder, so
+    any K acts; K = 0 is the paper's.
 
     Args:
       characteristic: the identified Γ (the design model; never the truth).
       reference: first-order desired velocity dynamics per cylinder at the period T.
+      gain: K, (3, 3), or None for 0.
     """
 
     channels: Mapping[str, tuple[str, ...]] = MappingProxyType(
         {"delta_hat": CYLINDERS, "w": CYLINDERS})
 
-    def __init__(self, characteristic: ValveCharacteristic, reference: LinearReference) -> None:
+    def __init__(self, characteristic: ValveCharacteristic, reference: LinearReference,
+                 gain: ArrayLike | None = None) -> None:
         self.characteristic = characteristic
         self.period = reference.period
         self.tdc = DiscreteTDC(velocity_design_model(characteristic, reference.period),
-                               reference)
+                               reference, gain)
         self.reset(1)
 
     def reset(self, n: int) -> None:

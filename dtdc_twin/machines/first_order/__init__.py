@@ -41,7 +41,7 @@ def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
         filter_time_constant=first.sensors.lowpass_time_constant)
     reference = building.reference(first, 1, sources[0])
     controller = building.tdc(first.controller, DESIGN_MODEL, reference, 1, first.period,
-                              sources[0])
+                              plant.tracked_names, sources[0])
     return Parts(plant, controller, reference)
 
 

@@ -57,7 +57,7 @@ def _controller(scenario: TwoLinkScenario, arm: PointMassArm, plant: TwoLinkArmP
         return ComputedTorque(reference, arm, kp, kd, plant.u_min, plant.u_max)
     model = manipulator_design_model(arm, plant.u_min, plant.u_max)
     return building.tdc(config, model, reference, len(plant.sensor_names), scenario.period,
-                        source)
+                        plant.tracked_names, source)
 
 
 SPEC = MachineSpec(kind="two_link_arm", scenario=TwoLinkScenario, build=build,
