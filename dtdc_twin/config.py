@@ -12,7 +12,17 @@ import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    PrivateAttr,
+    Tag,
+    field_validator,
+    model_validator,
+)
 
 from dtdc_twin.signals import Signal
 
@@ -187,6 +197,32 @@ class NormalUncertainty(Strict):
 Uncertainty = Annotated[UniformUncertainty | NormalUncertainty, Field(discriminator="kind")]
 
 
+class HoldStart(Strict):
+    """The machine held at rest by the scenario's controller for `hold` [s] before t = 0,
+    the reference input equal to the tracked quantities' initial values (which keeps the
+    desired trajectory at rest), so that the controller's δ estimate has settled when the
+    scenario's inputs start at t = 0. The hold is not logged; the desired trajectory starts
+    where the machine stood when the hold began."""
+
+    hold: PositiveFloat
+
+
+def _start_kind(value: Any) -> str:
+    return "held" if isinstance(value, dict | HoldStart) else "word"
+
+
+def _released(value: str) -> str:
+    if value != "released":
+        raise ValueError(f"must be 'released' or {{hold: SECONDS}}, got {value!r}")
+    return value
+
+
+#: How a run starts: ``released`` (the default: the controller's first sample is at t = 0,
+#: from rest, with δ(−1) = 0 and v(0) = 0) or held at rest first (`HoldStart`).
+Start = Annotated[Annotated[str, AfterValidator(_released), Tag("word")]
+                  | Annotated[HoldStart, Tag("held")], Discriminator(_start_kind)]
+
+
 # --- the scenario ----------------------------------------------------------------------------
 
 
@@ -209,6 +245,7 @@ class ScenarioBase(Strict):
     metrics: MetricsConfig = MetricsConfig()
     uncertainty: tuple[Uncertainty, ...] = ()
     seed: int = Field(0, ge=0)
+    start: Start = "released"
     _overrides: dict[str, str] = PrivateAttr(default_factory=dict)  # key → "key=value"
 
     @model_validator(mode="after")
@@ -221,7 +258,20 @@ class ScenarioBase(Strict):
         if self.duration / self.period > MAX_SAMPLES:
             raise KeyedError("duration", f"gives {self.duration / self.period:.3g} samples "
                              f"of period {self.period} s (allowed: at most {MAX_SAMPLES:,})")
+        if isinstance(self.start, HoldStart):
+            periods = self.start.hold / self.period
+            if abs(periods - round(periods)) > 1e-9 * max(periods, 1.0):
+                raise KeyedError("start.hold", f"{self.start.hold} s is not a whole number "
+                                 f"of periods ({self.period} s)")
+            if periods > MAX_SAMPLES:
+                raise KeyedError("start.hold", f"gives {periods:.3g} samples (allowed: at "
+                                 f"most {MAX_SAMPLES:,})")
         return self
+
+    @property
+    def hold_samples(self) -> int:
+        """The control samples of the hold before t = 0 (0 for a released start)."""
+        return round(self.start.hold / self.period) if isinstance(self.start, HoldStart) else 0
 
     def origin(self, key: str, source: str) -> str:
         """Where the value at `key` came from: the ``--set`` override that set it, or

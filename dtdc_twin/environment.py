@@ -32,9 +32,10 @@ def make_environment(scenario: ScenarioBase, source: str = "scenario",
     """The environment of `scenario` (any machine); `source` names it in errors.
 
     `simulation` (default: ``assemble(scenario, source)``, a batch of one) gives the plant,
-    sensors and reference; its controller is not used by the environment, it is the
-    scenario's own law for the agent to run. Observations, actions, reward and episode end:
-    see `TrackingTask`.
+    sensors and reference; its controller is not used by the environment (it is the
+    scenario's own law for the agent to run), except with ``start: {hold: …}``, where it
+    holds the machine at rest before each episode begins at t = 0. Observations, actions,
+    reward and episode end: see `TrackingTask`.
     """
     sim = simulation or assemble(scenario, source)
     if sim.n != 1:

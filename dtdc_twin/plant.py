@@ -43,8 +43,9 @@ class Plant(Protocol):
     u_max: Vector
     model: mujoco.MjModel | None
 
-    def reset(self) -> None:
-        """Every simulation back to its initial state at t = 0."""
+    def reset(self, start: float = 0.0) -> None:
+        """Every simulation back to its initial state, at time `start` [s] (negative for a
+        hold before the scenario's t = 0; events and signals keep their scenario times)."""
 
     def measure(self) -> Vector:
         """Sensor outputs now (after any analog filter), (n, len(sensor_names))."""

@@ -59,6 +59,9 @@ class Simulation:
       sensors: the sampling noise and quantization of each simulation.
       judge: the stop rule and the convergence test.
       analyse: the machine's own metrics of a finished run, or None.
+      hold: control samples before t = 0 during which the controller holds the machine at
+        rest (the reference input at the tracked quantities' initial values), not logged;
+        0 for a start released at t = 0.
     """
 
     plant: Plant
@@ -69,6 +72,7 @@ class Simulation:
     sensors: SampledSensors
     judge: Judge
     analyse: Analysis | None = None
+    hold: int = 0
 
     def __post_init__(self) -> None:
         periods = {"plant": self.plant.period, "controller": self.controller.period,
@@ -117,18 +121,25 @@ class Stepper:
         self.poses = poses
 
     def reset(self) -> Vector:
-        """Everything back to t = 0; returns the first measurement y(0), (n, ny)."""
+        """Everything back to the start (t = 0, or the hold's start, the simulation's
+        controller then holding the machine at rest up to t = 0); returns the first
+        measurement y(0), (n, ny)."""
         sim, plant = self.simulation, self.simulation.plant
         n, size = sim.n, sim.n_samples + 1
-        plant.reset()
+        if sim.hold:
+            plant.reset(-sim.hold * sim.period)
+        else:
+            plant.reset()
         sim.sensors.reset()
         x_d0 = np.zeros((n, sim.reference.n_states))
         x_d0[:, : len(plant.tracked_names)] = plant.tracked()
         self.desired = _output(sim.reference, sim.reference.simulate(sim.inputs, x_d0))
+        held = self._hold(x_d0[:, : len(plant.tracked_names)])
         self.k = 0
         self.active = np.ones(n, dtype=bool)
         self.last = np.full(n, sim.n_samples)
         self.reason = [""] * n
+        self._stop(~held, "the control was not finite during the start-up hold")
         self.logs: dict[str, Vector] = {}
         self.diagnostics: dict[str, Vector] = {}
         self._size = size
@@ -136,6 +147,23 @@ class Stepper:
         self._u = np.zeros((n, len(plant.input_names)))
         self.wall_time = 0.0
         return self.observe()
+
+    def _hold(self, rest: Vector) -> NDArray[np.bool_]:
+        """The hold before t = 0: the simulation's controller (reset) steps on the sampled
+        sensors with the reference input r = `rest`, (n, m), the tracked quantities' initial
+        values. Returns which simulations held (a non-finite control stops one where it
+        is: it ends at its first logged sample)."""
+        sim, plant = self.simulation, self.simulation.plant
+        running = np.ones(sim.n, dtype=bool)
+        if not sim.hold:
+            return running
+        controller = sim.controller
+        controller.reset(sim.n)
+        for _ in range(sim.hold):
+            u = controller.step(sim.sensors.sample(plant.measure()), rest)
+            running &= np.all(np.isfinite(u), axis=1)
+            plant.advance(np.where(running[:, None], u, 0.0), running)
+        return running
 
     @property
     def done(self) -> bool:

@@ -29,7 +29,7 @@ def test_every_shipped_scenario_loads_and_assembles(path: Path) -> None:
      "(allowed: gain, error_poles, error_bandwidth, kind)"),
     ("colour=red", "--set colour=red: colour: unknown key (allowed: name, description, "
      "plant, controller, reference, inputs, period, duration, sensors, metrics, "
-     "uncertainty, seed)"),
+     "uncertainty, seed, start)"),
     ("controller.kind=lqr", "--set controller.kind=lqr: controller.kind: unknown kind "
      "'lqr' (allowed: dt_tdc, continuous_tdc, naive_tdc)"),
     ("period=fast", "--set period=fast: period: must be a valid number, unable to parse "

@@ -110,7 +110,7 @@ class MujocoPlant:
 
     # -- Plant ---------------------------------------------------------------------------
 
-    def reset(self) -> None:
+    def reset(self, start: float = 0.0) -> None:
         b = self.batch
         b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         if b.expanded("body_mass") is not None:
@@ -119,11 +119,11 @@ class MujocoPlant:
         b.set_const()
         self._initial_state()
         b.forward()
-        self.step_count = 0
-        self.chunk_time = 0.0
+        self.step_count = round(start / self.model.opt.timestep)
+        self.chunk_time = self.step_count * self.model.opt.timestep
         self._pending = [list(e) for e in self.events]
         self._any_pending = any(self._pending)
-        self._apply_due_events(0)
+        self._apply_due_events(self.step_count)
         self._filtered = self._raw_measurement()
 
     def _set_masses(self) -> None:

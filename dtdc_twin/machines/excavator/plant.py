@@ -122,8 +122,8 @@ class ExcavatorPlant(MujocoPlant):
         zeros = np.zeros((self.n, 3))
         self._circuit: CircuitState = self.circuit.solve(zeros, zeros)
 
-    def reset(self) -> None:
-        super().reset()
+    def reset(self, start: float = 0.0) -> None:
+        super().reset(start)
         self._load = self._force.copy()
 
     def _apply(self, u: Vector) -> None:

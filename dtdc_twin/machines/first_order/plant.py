@@ -51,8 +51,8 @@ class FirstOrderPlant:
         self.u_min, self.u_max = np.full(1, -np.inf), np.full(1, np.inf)
         self.reset()
 
-    def reset(self) -> None:
-        self.time = 0.0
+    def reset(self, start: float = 0.0) -> None:
+        self.time = start
         self._piece = (0.0, 0.0)
         self._x, self._y = self.x0.copy(), self.x0.copy()  # state, filtered sensor output
 
