@@ -197,7 +197,8 @@ def test_design_model_lumps_stick_and_bucket() -> None:
     arm = PointMassArm.from_published()
     model = build_model()
     data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)  # qpos0 = 0: link frames aligned with the world
+    data.qpos[:] = 0.0  # q = 0: link frames aligned with the world
+    mujoco.mj_forward(model, data)
     stick = model.body(names.STICK_BODY).id
     bucket = model.body(names.BUCKET_BODY).id
     masses = model.body_mass[[stick, bucket]]

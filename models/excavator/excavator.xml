@@ -51,62 +51,66 @@
       <geom name="boom_foot" class="link" pos="0.05 0 0.11" size="0.03 0.03 0.05"/>
       <site name="boom_cyl_base_pin" pos="0.0776 0 0.0749"/>
 
-      <!-- Each barrel sits at its base pin, turned (axisangle) to point at its rod pin in the
-           home pose; its rod body starts at L_min along the barrel axis. -->
-      <body name="boom_cyl_barrel" pos="0.0776 0 0.0749" axisangle="0 -1 0 0.5373">
-        <joint name="boom_cyl_pivot"/>
+      <!-- Every body is written in the home pose and its joint's ref is the joint's value there,
+           so qpos0 = home with the loops closed. A joint applies qpos - ref, so the values keep
+           their meaning: hinge 0 = the link's x axis along its parent's; pivot 0 = the barrel at
+           0.5373 (boom), 0.1160 (stick), 0.1369 (bucket) rad about -y; slide 0 = the rod end at
+           L_min from the base pin. Each barrel sits at its base pin, pointing at its rod pin in
+           the home pose; its rod body at L_min + the home stroke along the barrel axis. -->
+      <body name="boom_cyl_barrel" pos="0.0776 0 0.0749" axisangle="0 -1 0 0.537284572555">
+        <joint name="boom_cyl_pivot" ref="-1.54274446595e-05"/>
         <inertial pos="0.06 0 0" mass="0.06" diaginertia="3e-6 9e-5 9e-5"/>
         <geom name="boom_cyl_barrel" class="barrel" fromto="0 0 0 0.125 0 0" size="0.01"/>
-        <body name="boom_cyl_rod" pos="0.14 0 0">
-          <joint name="boom_cyl_slide" class="rod" range="0 0.09"/>
+        <body name="boom_cyl_rod" pos="0.187731904121 0 0">
+          <joint name="boom_cyl_slide" class="rod" range="0 0.09" ref="0.0477319041207"/>
           <inertial pos="-0.055 0 0" mass="0.04" diaginertia="3e-7 4e-5 4e-5"/>
           <geom name="boom_cyl_rod" class="rod" fromto="-0.11 0 0 0 0 0" size="0.004"/>
           <site name="boom_cyl_rod_end"/>
         </body>
       </body>
 
-      <body name="boom" pos="0.05 0 0.15">
-        <joint name="boom" range="-0.38 0.86"/>
+      <body name="boom" pos="0.05 0 0.15" axisangle="0 -1 0 0.25">
+        <joint name="boom" range="-0.38 0.86" ref="0.25"/>
         <!-- Slender beam 0.40 m, 0.6 kg: Iyy = Izz = m l^2 / 12. -->
         <inertial pos="0.2 0 0" mass="0.6" diaginertia="6.5e-5 8e-3 8e-3"/>
         <geom name="boom" class="link" pos="0.2 0 0" size="0.2 0.012 0.015"/>
         <site name="boom_cyl_rod_pin" pos="0.1882 0 -0.0264"/>
         <site name="stick_cyl_base_pin" pos="0.2288 0 0.0364"/>
 
-        <body name="stick_cyl_barrel" pos="0.2288 0 0.0364" axisangle="0 -1 0 0.1160">
-          <joint name="stick_cyl_pivot"/>
+        <body name="stick_cyl_barrel" pos="0.2288 0 0.0364" axisangle="0 -1 0 0.116042193993">
+          <joint name="stick_cyl_pivot" ref="4.21939928867e-05"/>
           <inertial pos="0.055 0 0" mass="0.06" diaginertia="3e-6 8e-5 8e-5"/>
           <geom name="stick_cyl_barrel" class="barrel" fromto="0 0 0 0.115 0 0" size="0.01"/>
-          <body name="stick_cyl_rod" pos="0.13 0 0">
-            <joint name="stick_cyl_slide" class="rod" range="0 0.08"/>
+          <body name="stick_cyl_rod" pos="0.168341787341 0 0">
+            <joint name="stick_cyl_slide" class="rod" range="0 0.08" ref="0.0383417873412"/>
             <inertial pos="-0.05 0 0" mass="0.04" diaginertia="3e-7 3.5e-5 3.5e-5"/>
             <geom name="stick_cyl_rod" class="rod" fromto="-0.1 0 0 0 0 0" size="0.004"/>
             <site name="stick_cyl_rod_end"/>
           </body>
         </body>
 
-        <body name="stick" pos="0.4 0 0">
-          <joint name="stick" range="-2.51 -0.87"/>
+        <body name="stick" pos="0.4 0 0" axisangle="0 -1 0 -1.65">
+          <joint name="stick" range="-2.51 -0.87" ref="-1.65"/>
           <!-- 0.266 m beam (0.056 m rear lever + 0.21 m), 0.3 kg. -->
           <inertial pos="0.085 0 0.005" mass="0.3" diaginertia="2e-5 1.8e-3 1.8e-3"/>
           <geom name="stick" class="link" pos="0.077 0 0" size="0.133 0.01 0.012"/>
           <site name="stick_cyl_rod_pin" pos="-0.0554 0 -0.0084"/>
           <site name="bucket_cyl_base_pin" pos="0.0545 0 0.0219"/>
 
-          <body name="bucket_cyl_barrel" pos="0.0545 0 0.0219" axisangle="0 -1 0 0.1369">
-            <joint name="bucket_cyl_pivot"/>
+          <body name="bucket_cyl_barrel" pos="0.0545 0 0.0219" axisangle="0 -1 0 0.136919063094">
+            <joint name="bucket_cyl_pivot" ref="1.90630941432e-05"/>
             <inertial pos="0.05 0 0" mass="0.06" diaginertia="3e-6 7e-5 7e-5"/>
             <geom name="bucket_cyl_barrel" class="barrel" fromto="0 0 0 0.105 0 0" size="0.01"/>
-            <body name="bucket_cyl_rod" pos="0.12 0 0">
-              <joint name="bucket_cyl_slide" class="rod" range="0 0.07"/>
+            <body name="bucket_cyl_rod" pos="0.15435354482 0 0">
+              <joint name="bucket_cyl_slide" class="rod" range="0 0.07" ref="0.0343535448199"/>
               <inertial pos="-0.045 0 0" mass="0.04" diaginertia="3e-7 3e-5 3e-5"/>
               <geom name="bucket_cyl_rod" class="rod" fromto="-0.09 0 0 0 0 0" size="0.004"/>
               <site name="bucket_cyl_rod_end"/>
             </body>
           </body>
 
-          <body name="bucket" pos="0.21 0 0">
-            <joint name="bucket" range="-1.61 0.33"/>
+          <body name="bucket" pos="0.21 0 0" axisangle="0 -1 0 -0.6">
+            <joint name="bucket" range="-1.61 0.33" ref="-0.6"/>
             <!-- Bucket frame: x from the hinge to the cutting edge; the back shell is on +z, the
                  opening on -z (the side the tip moves to when the bucket curls, q3 < 0). -->
             <inertial pos="0.045 0 0.02" mass="0.15" diaginertia="1.5e-4 1.7e-4 1e-4"/>
@@ -148,13 +152,15 @@
     <intvelocity name="bucket_cyl" class="excavator" joint="bucket_cyl_slide" actrange="0 0.07"/>
   </actuator>
 
-  <!-- Hinges (0.25, -1.65, -0.6) rad with the loops closed and each actuator state at its stroke
-       (dtdc_twin.excavator.model.set_configuration). qpos order: boom pivot, boom stroke, boom,
-       stick pivot, stick stroke, stick, bucket pivot, bucket stroke, bucket. -->
+  <!-- home = qpos0: hinges (0.25, -1.65, -0.6) rad with the loops closed, and each actuator
+       state at its stroke (the state dtdc_twin.machines.excavator.model.set_configuration gives;
+       MJCF has no initial actuator state, so act is 0 after a plain reset and this keyframe is
+       what starts the servos at the strokes). qpos order: boom pivot, boom stroke, boom, stick
+       pivot, stick stroke, stick, bucket pivot, bucket stroke, bucket. -->
   <keyframe>
     <key name="home"
-      qpos="-1.54274e-05 0.0477319 0.25 4.2194e-05 0.0383418 -1.65 1.90631e-05 0.0343535 -0.6"
-      act="0.0477319 0.0383418 0.0343535"/>
+      qpos="-1.54274446595e-05 0.0477319041207 0.25 4.21939928867e-05 0.0383417873412 -1.65 1.90630941432e-05 0.0343535448199 -0.6"
+      act="0.0477319041207 0.0383417873412 0.0343535448199"/>
   </keyframe>
 
   <sensor>

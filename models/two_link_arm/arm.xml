@@ -43,14 +43,17 @@ Link frames: x along the pin-to-pin line, z perpendicular to it in the arm plane
     <!-- Reference: boom foot pin 0.767 + 0.389 m above the ground (source points B, C). -->
     <body name="base" pos="0 0 1.156" childclass="two_link_arm">
       <geom name="base" type="box" pos="0 0 -0.6" size="0.4 0.6 0.55" rgba="0.3 0.3 0.3 1"/>
-      <body name="boom">
-        <joint name="boom_joint" class="boom"/>
+      <!-- Each link is written in the home pose (turned by its joint's ref about -y), so that
+      qpos0 = ref = home: the model opens in the source's reference pose, inside the ranges.
+      The joint angle keeps its meaning (the transformation applied is qpos - ref). -->
+      <body name="boom" axisangle="0 -1 0 0.5235987755982988">
+        <joint name="boom_joint" class="boom" ref="0.5235987755982988"/>
         <!-- Reference: source boom; pin-to-pin 3.845 m; inertia estimated from the mesh. -->
         <inertial pos="1.729 0 0.463" mass="1600" fullinertia="87 1768 1690 -0.2 -14 0.02"/>
         <geom name="boom_foot" type="capsule" fromto="0 0 0 1.729 0 0.6" size="0.15"/>
         <geom name="boom_head" type="capsule" fromto="1.729 0 0.6 3.845 0 0" size="0.15"/>
-        <body name="stick" pos="3.845 0 0">
-          <joint name="stick_joint" class="stick"/>
+        <body name="stick" pos="3.845 0 0" axisangle="0 -1 0 -1.0471975511965976">
+          <joint name="stick_joint" class="stick" ref="-1.0471975511965976"/>
           <!-- Reference: source arm (stick); pin-to-pin 1.996 m. -->
           <inertial pos="0.476 0 0.119" mass="880" fullinertia="15 302 290 -0.2 23 0.02"/>
           <geom name="stick" type="capsule" fromto="0 0 0 1.996 0 0" size="0.1"/>
@@ -87,7 +90,7 @@ Link frames: x along the pin-to-pin line, z perpendicular to it in the arm plane
   </sensor>
 
   <keyframe>
-    <!-- Reference: the source model's reference pose, boom 30 deg, stick -60 deg. -->
+    <!-- Reference: the source model's reference pose, boom 30 deg, stick -60 deg (= qpos0). -->
     <key name="home" qpos="0.5235987755982988 -1.0471975511965976"/>
   </keyframe>
 </mujoco>

@@ -108,14 +108,16 @@ class ExcavatorGeometry:
     def from_model(cls, m: mujoco.MjModel) -> ExcavatorGeometry:
         """Read the geometry from the pin sites and joints of a compiled excavator model.
 
-        Positions are taken at the reference configuration (qpos0, every joint at 0), where
-        all link frames are at q = 0; the cylinder bodies need not close their loops there.
+        Positions are taken at the zero configuration (every joint at 0, not qpos0, which is
+        the home pose), where all link frames are at q = 0 and each rod end is at L_min from its
+        base pin; the cylinder bodies need not close their loops there.
 
         Raises:
             ModelError: if a hinge axis is not (0, -1, 0) or a joint range holds a cylinder
                 dead point (q + c crossing 0 or pi).
         """
         d = mujoco.MjData(m)
+        d.qpos[:] = 0.0
         mujoco.mj_kinematics(m, d)
         hinge_ids = [m.joint(name).id for name in names.HINGES]
         for name, jid in zip(names.HINGES, hinge_ids, strict=True):

@@ -56,11 +56,11 @@ def set_configuration(m: mujoco.MjModel, d: mujoco.MjData, q: ArrayLike) -> None
     q = np.asarray(q, dtype=float)
     if q.shape != (3,):
         raise ValueError(f"q: shape {q.shape}, expected (3,)")
-    d.qpos[:] = m.qpos0
+    d.qpos[:] = 0.0  # qpos0 is home (the joints' ref): start the pivots and slides from 0.
     d.qvel[:] = 0.0
     for name, angle in zip(names.HINGES, q, strict=True):
         d.joint(name).qpos = angle
-    mujoco.mj_kinematics(m, d)  # The barrels and rods are at qpos0: pivot 0, stroke 0.
+    mujoco.mj_kinematics(m, d)  # Barrels at pivot 0, rod ends at stroke 0 (length L_min).
     strokes = np.empty(3)
     for i in range(3):
         base_pin = d.site(names.BASE_PINS[i]).xpos
