@@ -6,7 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from dtdc_twin.paths import REPO_ROOT
+REPO_ROOT = Path(__file__).resolve().parent.parent
 
 BIN = Path(sys.executable).parent
 

@@ -1,4 +1,4 @@
-"""The two-link heavy arm: boom and stick of a 13–14 t excavator (paper §4, Figs. 3–6)."""
+"""The two-link heavy arm: boom and stick of a heavy excavator (paper §4, Figs. 3–6)."""
 
 from __future__ import annotations
 
