@@ -72,6 +72,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--window", type=float, default=0.1, help="averaging window [s]")
     p.set_defaults(command=_identify)
 
+    p = sub.add_parser("export", help="write a recording's time series as one table")
+    p.add_argument("recording", type=Path, help="a run's .rrd recording")
+    p.add_argument("--out", type=Path, required=True,
+                   help="the table: .parquet or .csv (columns sim_time [s], "
+                   "<series>/<channel>)")
+    p.set_defaults(command=_export)
+
     p = sub.add_parser("report", help="regenerate every reproduced paper figure and its numbers")
     p.add_argument("--out", type=Path, default=Path("docs/figures"),
                    help="folder for the PNGs and report.md (default: docs/figures)")
@@ -209,6 +216,15 @@ def _identify(args: argparse.Namespace) -> int:
         print(f"  {name:<6} dead zone u in [{zones[i, 0]:+.2f}, {zones[i, 1]:+.2f}], "
               f"v from {characteristic.v_min[i] * 1e3:+.1f} to "
               f"{characteristic.v_max[i] * 1e3:+.1f} mm/s")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from dtdc_twin.export import check_output, export
+
+    check_output(args.out)
+    rows = export(args.recording, args.out)
+    print(f"{rows} samples: {args.out}")
     return 0
 
 

@@ -96,11 +96,14 @@ class TrackingTask(control.Task):
     set point, or the excavator's joystick command: scenario data, not a sensor);
     ``time``, t_k [s], shape ().
 
-    Action: u(k), (p,), held over one period: joint torques [N·m] bounded by the actuators'
-    ctrlrange (two-link arm), valve PWM in [−1, 1] (excavator), unbounded (first-order
-    plant). Out-of-range actions are not rejected: the plant saturates them as the machine
-    does. A non-finite action ends the episode with discount 0 (the plant is not advanced
-    with it), as the runner stops such a run as ``diverged``.
+    Action: u(k), (p,), held over one period, a `BoundedArray` of the plant's input range:
+    joint torques [N·m] bounded by the actuators' ctrlrange (two-link arm), valve PWM in
+    [−1, 1] (excavator), u in [−1e4, 1e4] (first-order plant: its ``U_LIMIT``, far beyond
+    what the paper's runs use). Out-of-range actions are not rejected: the plant saturates
+    them as the machine does. A non-finite action (NaN or ±inf in any channel) ends the
+    episode there: that step is the last, with discount 0; the plant is not advanced with
+    it, so its observation and reward are those of the current sample (finite), as the
+    runner stops such a run as ``diverged``; the next step (or `reset`) starts afresh.
 
     Reward after a step: −‖e(k)‖², e = tracked − desired from the truth (the runner's
     ``error``), in the tracked quantities' units squared, summed over channels. Observations

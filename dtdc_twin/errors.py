@@ -51,3 +51,7 @@ class ParameterError(ModelError):
 
 class OutputError(DtdcError, OSError):
     """An output file could not be written."""
+
+
+class RecordingError(DtdcError, ValueError):
+    """A recording to read is missing or not a readable Rerun `.rrd` of a run."""

@@ -1,34 +1,51 @@
 """Rerun recordings of runs: the only module that imports rerun.
 
-A run is logged after it ends, from its `Trajectory`: every series is one entity sent with
-`send_columns` on a ``sim_time`` timeline (no per-sample `log` calls, deterministic content),
-with static series names, the scenario text, the package versions and the summary, and a
-blueprint that lays out the views. The file is written under a temporary name and renamed
-when complete, so an interrupted write never leaves a truncated file under the final name.
+A run is logged after it ends, from its `Trajectory`: every series is one entity
+(``/series/<name>``) sent with `send_columns` on a ``sim_time`` timeline (no per-sample
+`log` calls, deterministic content), with static series names and channel names, the
+scenario text, the package versions and the summary, and a blueprint that lays out the
+views; for the MuJoCo plants, the arm in 3D under ``/world`` (see `_log_scene`). The
+recording id is a hash of the effective scenario: runs of different scenarios (or of one
+scenario with different overrides) never share one, and the same scenario keeps its id. The
+file is written under a temporary name and renamed when complete, so an interrupted write
+never leaves a truncated file under the final name.
+
+Reading back goes through Rerun's own readers: `Reader` (the catalog server on 127.0.0.1,
+a dataframe per query), `series_table` (every series as one table), `blueprint_views`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import uuid
-from collections.abc import Mapping, Sequence
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
+from types import TracebackType
 from typing import Any
 
 import mujoco
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from dtdc_twin import __version__
+from dtdc_twin import __version__, scene
+from dtdc_twin.errors import RecordingError
 from dtdc_twin.machines.spec import DEFAULT_VIEWS
 from dtdc_twin.output import atomic_path
 from dtdc_twin.trajectory import Trajectory
 
 APP_ID = "dtdc_twin"
 TIMELINE = "sim_time"
+SERIES = "/series"
+WORLD = "/world"
+#: The static component naming a series' channels (``tracked``: ``vx``, ``vz``, ``omega``).
+CHANNELS = "channels"
+_ID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "dtdc_twin/recording")
+
 
 @dataclass(frozen=True)
 class RecordingContent:
@@ -36,7 +53,7 @@ class RecordingContent:
 
     Attributes:
       name: recording name (the scenario's name).
-      scenario_yaml: the effective scenario, as YAML.
+      scenario_yaml: the effective scenario, as YAML (its hash is the recording id).
       summary: metric → value, stored as a table.
       versions: package → version, stored in the recording (default: this environment's).
       views: plot layout: the machine's views (`dtdc_twin.machines.spec.View`).
@@ -65,26 +82,37 @@ def package_versions() -> dict[str, str]:
 
 def entity(series_name: str) -> str:
     """Entity path of a trajectory series."""
-    return f"/series/{series_name}"
+    return f"{SERIES}/{series_name}"
+
+
+def recording_id(scenario_yaml: str) -> str:
+    """The recording id of a run: a name-based UUID (SHA-1) of its effective scenario."""
+    return str(uuid.uuid5(_ID_NAMESPACE, scenario_yaml))
+
+
+def plot_views(series: Iterable[str], views: Sequence[tuple[str, Sequence[str]]]
+               ) -> list[tuple[str, list[str]]]:
+    """The plot panels of a run with these series: each of `views` with the series it
+    names that the run has (views with none are left out), then one panel per series that
+    no view names, titled by its name, so that every series is in some panel."""
+    present = list(series)
+    panels = [(title, [s for s in names if s in present]) for title, names in views]
+    named = {s for _, names in views for s in names}
+    return [p for p in panels if p[1]] + [(s, [s]) for s in present if s not in named]
 
 
 def blueprint(trajectory: Trajectory, views: Sequence[tuple[str, Sequence[str]]],
               with_scene: bool = False) -> rrb.Blueprint:
-    """Plot views for the series present, the summary and the scenario text beside them,
-    and the 3D scene on top when there is one."""
-    plots = [
-        rrb.TimeSeriesView(name=title,
-                           contents=[entity(s) for s in names if s in trajectory.series])
-        for title, names in views
-    ]
-    plots = [p for p, (_, names) in zip(plots, views, strict=True)
-             if any(s in trajectory.series for s in names)]
+    """Plot views of every series (`plot_views`), the summary and the scenario text beside
+    them, and the 3D scene on top when there is one."""
+    plots = [rrb.TimeSeriesView(name=title, contents=[entity(s) for s in names])
+             for title, names in plot_views(trajectory.series, views)]
     side = rrb.Vertical(rrb.TextDocumentView(origin="/summary", name="Summary"),
                         rrb.TextDocumentView(origin="/scenario", name="Scenario"),
                         row_shares=[1, 2])
     main: Any = rrb.Grid(*plots)
     if with_scene:
-        main = rrb.Vertical(rrb.Spatial3DView(origin="/world", name="Arm"), main,
+        main = rrb.Vertical(rrb.Spatial3DView(origin=WORLD, name="Arm"), main,
                             row_shares=[2, 3])
     return rrb.Blueprint(rrb.Horizontal(main, side, column_shares=[3, 1]),
                          collapse_panels=True)
@@ -93,8 +121,7 @@ def blueprint(trajectory: Trajectory, views: Sequence[tuple[str, Sequence[str]]]
 def write(trajectory: Trajectory, content: RecordingContent, path: str | Path | None,
           spawn: bool = False) -> None:
     """Write `trajectory` to the `.rrd` at `path` (if given) and/or a spawned viewer."""
-    rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid5(uuid.NAMESPACE_URL,
-                                                                   content.name)))
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id(content.scenario_yaml))
     with contextlib.ExitStack() as stack:
         sinks: list[Any] = []
         if path is not None:
@@ -122,6 +149,7 @@ def _log(rec: rr.RecordingStream, trajectory: Trajectory, content: RecordingCont
         label = name.removeprefix("controller/")
         rec.log(path, rr.SeriesLines(names=[f"{label} {c}" for c in series.channels]),
                 static=True)
+        rec.log(path, rr.AnyValues(**{CHANNELS: list(series.channels)}), static=True)
         rec.send_columns(path, indexes=index,
                          columns=rr.Scalars.columns(scalars=series.values))
     rec.log("/scenario", rr.TextDocument(f"```yaml\n{content.scenario_yaml}```",
@@ -135,79 +163,167 @@ def _log(rec: rr.RecordingStream, trajectory: Trajectory, content: RecordingCont
 
 def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, t: np.ndarray,
                poses: np.ndarray, paths: Mapping[str, np.ndarray]) -> None:
-    """Each visible geom once (static, in its body's frame), then every moving body's pose
-    per sample as `Transform3D` columns (MuJoCo quaternions are wxyz, Rerun's xyzw); the
-    tip path and the commanded one as static lines when the trajectory has them."""
+    """The body tree under ``/world`` (each body's entity under its parent body's, with its
+    pose relative to the parent: static for bodies fixed to their parent, `Transform3D`
+    columns per sample for the others; MuJoCo quaternions are wxyz, Rerun's xyzw); every
+    geom and site once, static, under its body (``<body>/geoms/<name>``,
+    ``<body>/sites/<name>``), world-body ones included; the tip path and the commanded one
+    as static lines when the trajectory has them."""
     index = [rr.TimeColumn(TIMELINE, duration=t)]
-    rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    entities = body_paths(model)
+    relative = scene.relative_poses(model, poses)
+    moving = scene.moving_bodies(model)
     for body in range(1, model.nbody):
-        path = f"/world/{_body_name(model, body)}"
-        if model.body_weldid[body] == 0:  # fixed to the world: one static pose
-            rec.log(path, rr.Transform3D(
-                translation=poses[0, body, :3],
-                quaternion=rr.Quaternion(xyzw=_xyzw(poses[0, body, 3:]))), static=True)
+        pose = relative[:, body]
+        if moving[body]:
+            rec.send_columns(entities[body], indexes=index, columns=rr.Transform3D.columns(
+                translation=pose[:, :3], quaternion=_xyzw(pose[:, 3:])))
         else:
-            rec.send_columns(path, indexes=index, columns=rr.Transform3D.columns(
-                translation=poses[:, body, :3], quaternion=_xyzw(poses[:, body, 3:])))
+            rec.log(entities[body], rr.Transform3D(
+                translation=pose[0, :3], quaternion=rr.Quaternion(xyzw=_xyzw(pose[0, 3:]))),
+                static=True)
     if "path/tip" in paths:
         for name, color in (("path/tip", (230, 120, 20)), ("path/commanded", (40, 120, 220))):
             xz = paths[name]
             line = np.column_stack([xz[:, 0], np.zeros(len(xz)), xz[:, 1]])
-            rec.log(f"/world/{name}", rr.LineStrips3D([line], colors=[color], radii=0.002),
+            rec.log(f"{WORLD}/{name}", rr.LineStrips3D([line], colors=[color], radii=0.002),
                     static=True)
     for geom in range(model.ngeom):
-        body = model.geom_bodyid[geom]
-        archetype = _geom_archetype(model, geom)
-        if archetype is not None and body > 0:
+        shape = scene.geom_shape(model, geom)
+        if shape is not None:
             name = model.geom(geom).name or f"geom_{geom}"
-            rec.log(f"/world/{_body_name(model, body)}/{name}", archetype, static=True)
+            rec.log(f"{entities[model.geom_bodyid[geom]]}/geoms/{rr.escape_entity_path_part(name)}",
+                    _archetype(shape), static=True)
+    for site in range(model.nsite):
+        name = model.site(site).name or f"site_{site}"
+        rec.log(f"{entities[model.site_bodyid[site]]}/sites/{rr.escape_entity_path_part(name)}",
+                _archetype(scene.site_shape(model, site)), static=True)
 
 
-def _body_name(model: mujoco.MjModel, body: int) -> str:
-    return model.body(body).name or f"body_{body}"
+def body_paths(model: mujoco.MjModel) -> list[str]:
+    """Entity path of every body, (nbody,): the world body is ``/world``, every other body
+    sits under its parent body's path (an unnamed body is ``body_<id>``)."""
+    paths = [WORLD]
+    for body in range(1, model.nbody):  # a parent's id is lower than its children's
+        name = model.body(body).name or f"body_{body}"
+        paths.append(f"{paths[model.body_parentid[body]]}/{rr.escape_entity_path_part(name)}")
+    return paths
 
 
 def _xyzw(wxyz: np.ndarray) -> np.ndarray:
     return np.roll(wxyz, -1, axis=-1)
 
 
-def _geom_archetype(model: mujoco.MjModel, geom: int) -> Any:
-    """The Rerun archetype drawing a geom in its body frame, None for unsupported types."""
-    kind, size = model.geom_type[geom], model.geom_size[geom]
-    pos, quat = model.geom_pos[geom], _xyzw(model.geom_quat[geom])
-    color = (np.clip(model.geom_rgba[geom], 0, 1) * 255).astype(np.uint8)
-    g = mujoco.mjtGeom
-    if kind == g.mjGEOM_BOX:
-        return rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=[quat], colors=[color],
-                          fill_mode="solid")
-    if kind in (g.mjGEOM_SPHERE, g.mjGEOM_ELLIPSOID):
-        radii = [size[0]] * 3 if kind == g.mjGEOM_SPHERE else size
-        return rr.Ellipsoids3D(half_sizes=[radii], centers=[pos], quaternions=[quat],
-                               colors=[color], fill_mode="solid")
-    if kind == g.mjGEOM_CAPSULE:
+def _archetype(shape: scene.Shape) -> Any:
+    """The Rerun archetype drawing a shape in its body's frame."""
+    quat, color = _xyzw(shape.quat), np.round(shape.rgba * 255).astype(np.uint8)
+    radius, half_length = shape.half_sizes[0], shape.half_sizes[2]
+    if shape.kind == "box":
+        return rr.Boxes3D(half_sizes=[shape.half_sizes], centers=[shape.center],
+                          quaternions=[quat], colors=[color], fill_mode="solid")
+    if shape.kind == "ellipsoid":
+        return rr.Ellipsoids3D(half_sizes=[shape.half_sizes], centers=[shape.center],
+                               quaternions=[quat], colors=[color], fill_mode="solid")
+    if shape.kind == "capsule":
         # Rerun's capsule runs from z = 0 to z = length; MuJoCo's is centred.
-        rotation = np.empty(9)
-        mujoco.mju_quat2Mat(rotation, model.geom_quat[geom])
-        start = pos - rotation.reshape(3, 3)[:, 2] * size[1]
-        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[start],
+        axis = _rotation(shape.quat)[:, 2]
+        return rr.Capsules3D(lengths=[2 * half_length], radii=[radius],
+                             translations=[shape.center - axis * half_length],
                              quaternions=[quat], colors=[color])
-    if kind == g.mjGEOM_CYLINDER:
-        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], centers=[pos],
+    if shape.kind == "cylinder":
+        return rr.Cylinders3D(lengths=[2 * half_length], radii=[radius], centers=[shape.center],
                               quaternions=[quat], colors=[color], fill_mode="solid")
-    if kind == g.mjGEOM_MESH:
-        mesh = model.geom_dataid[geom]
-        v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
-        f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
-        rotation = np.empty(9)
-        mujoco.mju_quat2Mat(rotation, model.geom_quat[geom])
-        vertices = model.mesh_vert[v0:v0 + nv] @ rotation.reshape(3, 3).T + pos
-        return rr.Mesh3D(vertex_positions=vertices, triangle_indices=model.mesh_face[f0:f0 + nf],
-                         albedo_factor=color)
-    return None
+    assert shape.kind == "mesh" and shape.vertices is not None
+    return rr.Mesh3D(vertex_positions=shape.vertices, triangle_indices=shape.faces,
+                     albedo_factor=color)
+
+
+def _rotation(wxyz: np.ndarray) -> np.ndarray:
+    matrix = np.empty(9)
+    mujoco.mju_quat2Mat(matrix, wxyz)
+    return matrix.reshape(3, 3)
 
 
 def _fmt(value: Any) -> str:
     return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+class Reader:
+    """A recording opened for queries through Rerun's catalog server on 127.0.0.1 (a
+    context manager; the server stops on exit).
+
+    Raises:
+      RecordingError: on entering, if the file is missing or not a readable `.rrd`.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    def __enter__(self) -> Reader:
+        check(self.path)
+        self._server = rr.server.Server(host="127.0.0.1", datasets={"run": [str(self.path)]})
+        try:  # keep every link of the chain alive while reading
+            self._client = self._server.client()
+            self._dataset = self._client.get_dataset("run")
+        except BaseException:
+            self._server.shutdown()
+            raise
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 trace: TracebackType | None) -> None:
+        self._server.shutdown()
+
+    def components(self) -> dict[str, tuple[str, ...]]:
+        """Entity path → its components (``Scalars:scalars``, ``Boxes3D:half_sizes``, …),
+        static and temporal."""
+        out: dict[str, list[str]] = {}
+        for column in self._dataset.schema().component_columns():
+            out.setdefault(column.entity_path, []).append(column.component)
+        return {path: tuple(components) for path, components in out.items()}
+
+    def table(self, contents: Sequence[str], index: str | None = TIMELINE) -> pa.Table:
+        """The rows of these entities (entity paths or queries, e.g. ``/series/**``) on the
+        `index` timeline, or their static data with `index` None; columns
+        ``<entity>:<component>`` (and the timeline, as durations)."""
+        reader = self._dataset.filter_contents(list(contents)).reader(index=index)
+        return reader.to_arrow_table()
+
+    def column(self, name: str, component: str) -> tuple[np.ndarray, np.ndarray]:
+        """A temporal component of an entity: (t [s] (N,), values (N, instances, …)) in
+        time order; NaN where the entity has no value at a time."""
+        table = self.table([name])
+        t = seconds(table.column(TIMELINE))
+        order = np.argsort(t, kind="stable")
+        return t[order], _rows(table.column(f"{name}:{component}"))[order]
+
+    def series(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """A scalar entity's samples: (t [s] (N,), values (N, k)), in time order."""
+        return self.column(name, "Scalars:scalars")
+
+    def static(self, name: str, component: str) -> list[Any]:
+        """A static component's value at an entity (a list: one item per instance)."""
+        return list(self.table([name], index=None).column(f"{name}:{component}")
+                    .to_pylist()[0])
+
+
+def check(path: str | Path) -> str:
+    """The recording id of the Rerun recording (`.rrd`) at `path`; fails with one line
+    unless it is a readable file holding a recording (Rerun's own `RrdReader` decodes it)."""
+    path = Path(path)
+    if not path.is_file():
+        raise RecordingError(f"{path}: no such recording file")
+    try:
+        with warnings.catch_warnings():  # a file without a footer is read by a full scan
+            warnings.simplefilter("ignore")
+            stores = rr.chunk.RrdReader(path).recordings()
+    except (RuntimeError, ValueError, OSError) as exc:
+        reason = str(exc).rsplit(": ", 1)[-1]
+        raise RecordingError(f"{path}: not a Rerun recording ({reason})") from None
+    if not stores:
+        raise RecordingError(f"{path}: holds no recording (only blueprints)")
+    return stores[0].recording_id
 
 
 def read(path: str | Path, entities: Sequence[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -216,30 +332,84 @@ def read(path: str | Path, entities: Sequence[str]) -> dict[str, tuple[np.ndarra
     Returns:
       entity path → (t [s] (N,), values (N, k)) for each requested scalar entity.
     """
-    server = rr.server.Server(host="127.0.0.1", datasets={"run": [str(path)]})
-    try:
-        client = server.client()  # keep every link of the chain alive while reading
-        dataset = client.get_dataset("run")
-        out = {}
-        for name in entities:
-            table = dataset.filter_contents([name]).reader(index=TIMELINE).to_arrow_table()
-            column = f"{name}:Scalars:scalars"
-            t = table.column(TIMELINE).to_numpy().astype("timedelta64[ns]").astype(np.int64)
-            values = np.array(table.column(column).to_pylist(), dtype=float)
-            order = np.argsort(t, kind="stable")
-            out[name] = (t[order] * 1e-9, values[order])
-        return out
-    finally:
-        server.shutdown()
+    with Reader(path) as reader:
+        return {name: reader.series(name) for name in entities}
 
 
 def read_text(path: str | Path, name: str) -> str:
     """The static text document at entity `name` of a recording."""
-    server = rr.server.Server(host="127.0.0.1", datasets={"run": [str(path)]})
-    try:
-        client = server.client()  # keep every link of the chain alive while reading
-        dataset = client.get_dataset("run")
-        table = dataset.filter_contents([name]).reader(index=None).to_arrow_table()
-        return str(table.column(f"{name}:TextDocument:text").to_pylist()[0][0])
-    finally:
-        server.shutdown()
+    with Reader(path) as reader:
+        return str(reader.static(name, "TextDocument:text")[0])
+
+
+def series_table(path: str | Path) -> pa.Table:
+    """Every time series of a recording as one table, read through Rerun's catalog.
+
+    Returns:
+      columns ``sim_time`` [s] (float64), then one float64 column per channel of each series
+      named ``<series>/<channel>`` (``tracked/vx``, ``controller/delta_hat/x``), series in
+      entity-path order; one row per sample time, in time order; null where a series has no
+      sample at that time. Channels are named by the recording's static ``channels`` (their
+      index for recordings without it).
+
+    Raises:
+      RecordingError: if the file is not a recording or holds no series.
+    """
+    with Reader(path) as reader:
+        names = [e for e, components in reader.components().items()
+                 if e.startswith(SERIES + "/") and "Scalars:scalars" in components]
+        if not names:
+            raise RecordingError(f"{path}: holds no time series (not a dtdc-twin recording)")
+        data = reader.table([f"{SERIES}/**"])
+        static = reader.table([f"{SERIES}/**"], index=None)
+    t = seconds(data.column(TIMELINE))
+    order = np.argsort(t, kind="stable")
+    columns: dict[str, np.ndarray] = {TIMELINE: t[order]}
+    for name in sorted(names):
+        values = _rows(data.column(f"{name}:Scalars:scalars"))[order]
+        column = f"{name}:{CHANNELS}"
+        channels = (static.column(column).to_pylist()[0] if column in static.column_names
+                    else None) or [str(i) for i in range(values.shape[1])]
+        series = name.removeprefix(SERIES + "/")
+        for channel, value in zip(channels, values.T, strict=True):
+            columns[f"{series}/{channel}"] = value
+    return pa.table({k: pa.array(v, type=pa.float64(), from_pandas=True)
+                     for k, v in columns.items()})
+
+
+def blueprint_views(path: str | Path) -> list[tuple[str, str, list[str]]]:
+    """The views of the blueprint stored in a recording, as the viewer gets them: (view
+    class, e.g. ``TimeSeries``; its name; its content queries, e.g. ``/series/tracked``)."""
+    check(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = rr.chunk.RrdReader(path)
+        views: dict[str, dict[str, Any]] = {}
+        for store in reader.blueprints():
+            for chunk in reader.stream(store=store):
+                parts = chunk.entity_path.strip("/").split("/")
+                if parts[0] != "view":
+                    continue
+                rows = chunk.to_record_batch().to_pydict()
+                view = views.setdefault(parts[1], {})
+                for component, values in rows.items():
+                    if values and values[-1] is not None:
+                        view[component] = values[-1]
+    return [(str(v.get("ViewBlueprint:class_identifier", ["?"])[0]),
+             str(v.get("ViewBlueprint:display_name", [""])[0]),
+             [str(q) for q in v.get("ViewContents:query", [])]) for v in views.values()]
+
+
+def seconds(column: pa.ChunkedArray) -> np.ndarray:
+    """A ``sim_time`` column (durations) in seconds, float64."""
+    ns = column.to_numpy().astype("timedelta64[ns]").astype(np.int64)
+    return ns / 1e9
+
+
+def _rows(column: pa.ChunkedArray) -> np.ndarray:
+    """A column of lists (of floats, or of fixed-size vectors) as one float array (rows, …);
+    NaN rows where null."""
+    rows = column.to_pylist()
+    shape = next((np.shape(r) for r in rows if r is not None), (0,))
+    return np.array([np.full(shape, np.nan) if r is None else r for r in rows],
+                    dtype=float).reshape(len(rows), *shape)

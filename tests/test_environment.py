@@ -1,23 +1,71 @@
-"""The dm_env interface: the scenario's controller stepped through it gives the runner's run."""
+"""The dm_env interface: dm_env's own conformance tests pass on every machine, the scenario's
+controller stepped through it gives the runner's run, and a non-finite action ends the
+episode cleanly."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import dm_env
 import numpy as np
 import pytest
+from absl.testing import absltest
+from dm_env import test_utils
 
 from dtdc_twin import scenario
 from dtdc_twin.assemble import assemble, simulate
 from dtdc_twin.controllers.base import Controller
 from dtdc_twin.environment import make_environment
+from dtdc_twin.machines.first_order.plant import U_LIMIT
 from dtdc_twin.paths import SCENARIOS_DIR
 
 FIG2_T04 = SCENARIOS_DIR / "first_order" / "fig2_dt_tdc_T04.yaml"
 NAIVE = SCENARIOS_DIR / "first_order" / "fig1_naive_tdc.yaml"
 TWO_LINK = SCENARIOS_DIR / "two_link" / "fig5_dt_tdc_300kg.yaml"
 LEVELLING = SCENARIOS_DIR / "excavator" / "levelling_dt_tdc_0kg.yaml"
+#: A short episode of every machine: 10 samples after the first.
+SHORT = {
+    "first_order": (FIG2_T04, ["duration=4"]),
+    "two_link": (TWO_LINK, ["duration=0.5", "metrics.transient=0.2",
+                            "metrics.final_window=0.2"]),
+    "excavator": (LEVELLING, ["duration=0.2", "metrics.final_window=0.1"]),
+}
+
+
+class _Conformance(test_utils.EnvironmentTestMixin):
+    """dm_env's conformance tests on one machine's short episode. The mixin's own action is
+    the spec's minimum (its `generate_value`); the longer sequence holds the middle of the
+    range for more than two episodes, so that the time limit and the restart after it are
+    checked too."""
+
+    machine: str
+
+    def make_object_under_test(self) -> dm_env.Environment:
+        path, overrides = SHORT[self.machine]
+        return make_environment(scenario.load(path, overrides))
+
+    def make_action_sequence(self) -> Iterator[np.ndarray]:
+        spec = self.environment.action_spec()
+        for _ in range(25):
+            yield (spec.minimum + spec.maximum) / 2
+
+    def test_the_generated_action_is_finite_and_in_the_spec(self) -> None:
+        action = self.make_action()
+        assert np.all(np.isfinite(action))
+        self.environment.action_spec().validate(action)
+
+
+class TestFirstOrderConformance(_Conformance, absltest.TestCase):
+    machine = "first_order"
+
+
+class TestTwoLinkConformance(_Conformance, absltest.TestCase):
+    machine = "two_link"
+
+
+class TestExcavatorConformance(_Conformance, absltest.TestCase):
+    machine = "excavator"
 
 
 def rollout(env: dm_env.Environment, controller: Controller
@@ -80,7 +128,7 @@ def test_the_episode_ends_after_the_duration_and_the_next_one_repeats_it() -> No
 
 
 @pytest.mark.parametrize(("path", "names", "low", "high"), [
-    (FIG2_T04, "u", [-np.inf], [np.inf]),
+    (FIG2_T04, "u", [-U_LIMIT], [U_LIMIT]),
     (TWO_LINK, "tau1\ttau2", None, None),
     (LEVELLING, "u_boom\tu_stick\tu_bucket", [-1.0] * 3, [1.0] * 3),
 ])
@@ -94,7 +142,7 @@ def test_action_spec_is_the_plant_input_range(path: Path, names: str,
     assert spec.name == names and spec.shape == (len(names.split("\t")),)
     np.testing.assert_array_equal(spec.minimum, low)
     np.testing.assert_array_equal(spec.maximum, high)
-    assert np.all(np.isfinite(spec.minimum)) == (path != FIG2_T04)
+    assert np.all(np.isfinite(spec.minimum)) and np.all(np.isfinite(spec.maximum))
 
 
 @pytest.mark.parametrize(("path", "n_sensors", "n_reference"), [
@@ -118,3 +166,46 @@ def test_the_control_period_is_the_environment_step() -> None:
     assert env.control_timestep() == sc.period == env.physics.time()
     plant = env.physics.stepper.simulation.plant
     assert plant.time == pytest.approx(sc.period)  # MuJoCo's clock, shared
+
+
+@pytest.mark.parametrize("machine", list(SHORT))
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_non_finite_action_ends_the_episode_and_the_next_starts_clean(machine: str,
+                                                                         bad: float) -> None:
+    """The step with a non-finite action is the last, discount 0, with the current sample's
+    (finite) observation; the next step starts an episode identical to a fresh one."""
+    path, overrides = SHORT[machine]
+    sc = scenario.load(path, overrides)
+    env = make_environment(sc)
+    hold = (env.action_spec().minimum + env.action_spec().maximum) / 2
+    before = [env.reset(), env.step(hold), env.step(hold)]
+    action = hold.copy()
+    action[-1] = bad
+    end = env.step(action)
+    assert end.last() and end.discount == 0.0
+    assert np.isfinite(end.reward)
+    for key, value in end.observation.items():
+        assert np.all(np.isfinite(value)), key
+        np.testing.assert_array_equal(value, before[-1].observation[key])  # not advanced
+    again = [env.step(hold)]
+    assert again[0].first()
+    again += [env.step(hold) for _ in range(4)]
+    fresh_env = make_environment(sc)
+    fresh = [fresh_env.reset(), *(fresh_env.step(hold) for _ in range(4))]
+    for a, b in zip(again, fresh, strict=True):
+        assert a.step_type == b.step_type and a.reward == b.reward
+        for key in a.observation:
+            np.testing.assert_array_equal(a.observation[key], b.observation[key])
+
+
+def test_the_first_order_input_saturates_at_the_spec_bounds() -> None:
+    """An action beyond the spec is applied as its bound, as the plant saturates."""
+    sc = scenario.load(FIG2_T04, ["duration=4"])
+    steps = []
+    for u in (U_LIMIT, 5 * U_LIMIT):
+        env = make_environment(sc)
+        env.reset()
+        steps.append(env.step(np.array([u])))
+    np.testing.assert_array_equal(steps[0].observation["measured"],
+                                  steps[1].observation["measured"])
+    assert steps[0].observation["measured"][0] > 100  # the input did act: x = u·T roughly

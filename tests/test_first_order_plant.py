@@ -1,11 +1,13 @@
-"""The first-order plant integrates ẋ = cos x + u + d(t) accurately between samples."""
+"""The first-order plant integrates ẋ = cos x + u + d(t) accurately between samples and
+saturates its input at ±U_LIMIT."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from dtdc_twin.machines.first_order.plant import FirstOrderPlant
+from dtdc_twin.machines.first_order.plant import U_LIMIT, FirstOrderPlant
 from dtdc_twin.signals import Step
+from tests.helpers import FIRST_ORDER, run_file
 
 ONE = np.ones(1, dtype=bool)
 
@@ -52,3 +54,14 @@ def test_an_inactive_simulation_is_not_advanced() -> None:
     plant = FirstOrderPlant([0.1, 0.2], 0.1, None, (), 5e-3, None)
     plant.advance(np.ones((2, 1)), np.array([True, False]))
     assert plant.tracked()[1, 0] == 0.2 and plant.tracked()[0, 0] > 0.1
+
+
+def test_the_input_saturates_at_its_limit_which_the_paper_runs_never_reach() -> None:
+    """u beyond ±U_LIMIT acts as u at the limit; inside it, u is applied as given (so the
+    shipped runs, far inside, are unchanged by the limit)."""
+    for sign in (1.0, -1.0):
+        assert _final(5e-3, sign * 3 * U_LIMIT) == _final(5e-3, sign * U_LIMIT)
+    assert _final(5e-3, 0.9 * U_LIMIT) != _final(5e-3, U_LIMIT)
+    for path in sorted(FIRST_ORDER.glob("*.yaml")):
+        _, trajectory = run_file(path)
+        assert np.max(np.abs(trajectory["control"])) < U_LIMIT / 100, path.name

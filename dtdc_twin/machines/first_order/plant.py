@@ -14,6 +14,10 @@ from numpy.typing import ArrayLike, NDArray
 from dtdc_twin.plant import Vector
 
 
+#: The input range of the first-order plant: u ∈ [−U_LIMIT, U_LIMIT] (saturated beyond).
+U_LIMIT = 1e4
+
+
 class FirstOrderPlant:
     """ẋ = cos(x) + u + d(t), with an optional first-order sensor low-pass
     τ_f ẏ = x − y before sampling; n simulations from their own x(0).
@@ -22,6 +26,11 @@ class FirstOrderPlant:
     disturbance's breakpoints so that a step in d(t) never falls inside an RK4 step (local
     error O(h⁵) on smooth pieces: with the default h = 5 ms the state differs from a
     0.1 ms solution by < 1e-9, which a test checks).
+
+    The input saturates at ±`U_LIMIT`: an actuator range far beyond what any of the
+    paper's runs asks for (|u| ≤ 1.3 for the continuous TDC and DT-TDC at every period
+    from 0.01 to 2 s, ≈ 1000 for the naive discretization before it diverges at
+    T = 0.01 s), so it never acts in them; it bounds what an agent can apply.
 
     Args:
       x0: initial state per simulation, (n,).
@@ -48,7 +57,7 @@ class FirstOrderPlant:
         self.breakpoints = np.array(sorted(breakpoints), dtype=float)
         self.max_step = max_step
         self.filter_time_constant = filter_time_constant
-        self.u_min, self.u_max = np.full(1, -np.inf), np.full(1, np.inf)
+        self.u_min, self.u_max = np.full(1, -U_LIMIT), np.full(1, U_LIMIT)
         self.reset()
 
     def reset(self) -> None:
@@ -66,7 +75,7 @@ class FirstOrderPlant:
         t0, t1 = self.time, self.time + self.period
         inside = self.breakpoints[(self.breakpoints > t0) & (self.breakpoints < t1)]
         edges = [t0, *inside.tolist(), t1]
-        u0 = u[:, 0]
+        u0 = np.clip(u[:, 0], -U_LIMIT, U_LIMIT)
         x, y = self._x, self._y
         for a, b in itertools.pairwise(edges):
             # d(t) is read strictly inside the piece: a step at b belongs to the next one.
