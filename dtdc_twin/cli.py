@@ -220,10 +220,9 @@ def _identify(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from dtdc_twin.export import check_output, export
+    from dtdc_twin.export import export
 
-    check_output(args.out)
-    rows = export(args.recording, args.out)
+    rows = export(args.recording, args.out)  # the output is checked before the input is read
     print(f"{rows} samples: {args.out}")
     return 0
 

@@ -42,7 +42,8 @@ APP_ID = "dtdc_twin"
 TIMELINE = "sim_time"
 SERIES = "/series"
 WORLD = "/world"
-#: The static component naming a series' channels (``tracked``: ``vx``, ``vz``, ``omega``).
+#: The static component naming a series' channels (``tracked``: ``vx``, ``vz``, ``omega``),
+#: logged as ``rr.AnyValues(channels=…)``.
 CHANNELS = "channels"
 _ID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "dtdc_twin/recording")
 
@@ -149,7 +150,7 @@ def _log(rec: rr.RecordingStream, trajectory: Trajectory, content: RecordingCont
         label = name.removeprefix("controller/")
         rec.log(path, rr.SeriesLines(names=[f"{label} {c}" for c in series.channels]),
                 static=True)
-        rec.log(path, rr.AnyValues(**{CHANNELS: list(series.channels)}), static=True)
+        rec.log(path, rr.AnyValues(channels=list(series.channels)), static=True)
         rec.send_columns(path, indexes=index,
                          columns=rr.Scalars.columns(scalars=series.values))
     rec.log("/scenario", rr.TextDocument(f"```yaml\n{content.scenario_yaml}```",

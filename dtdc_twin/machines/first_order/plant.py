@@ -13,7 +13,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from dtdc_twin.plant import Vector
 
-
 #: The input range of the first-order plant: u ∈ [−U_LIMIT, U_LIMIT] (saturated beyond).
 U_LIMIT = 1e4
 
