@@ -350,8 +350,8 @@ def series_table(path: str | Path) -> pa.Table:
       columns ``sim_time`` [s] (float64), then one float64 column per channel of each series
       named ``<series>/<channel>`` (``tracked/vx``, ``controller/delta_hat/x``), series in
       entity-path order; one row per sample time, in time order; null where a series has no
-      sample at that time. Channels are named by the recording's static ``channels`` (their
-      index for recordings without it).
+      sample at that time (or its value is NaN). Channels are named by the recording's
+      static ``channels`` (by their index in recordings without it).
 
     Raises:
       RecordingError: if the file is not a recording or holds no series.
