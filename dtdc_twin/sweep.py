@@ -241,11 +241,6 @@ def evaluate_batch(tasks: Sequence[Task], record_dir: Path | None = None) -> lis
             text.split())}]
 
 
-def evaluate(task: Task, record_dir: Path | None = None) -> Row:
-    """The row of one task (a batch of one)."""
-    return evaluate_batch([task], record_dir)[0]
-
-
 def _row(task: Task, trajectory: Trajectory, record_dir: Path | None, model: Any) -> Row:
     summary = summarize(trajectory, task.scenario.metrics)
     if record_dir is not None:
