@@ -1,0 +1,91 @@
+"""The report's sections beyond the paper: the designed error feedback K and the start-up
+on the two-link arm, against the paper's K = 0 (sections of `dtdc-twin report`)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+from dtdc_twin import scenario
+from dtdc_twin.assemble import simulate_batch, spec_of
+from dtdc_twin.paths import SCENARIOS_DIR
+from dtdc_twin.plots import plot_heatmap, plot_runs
+from dtdc_twin.sweep import sweep
+
+if TYPE_CHECKING:
+    from dtdc_twin.report import Report
+
+TL = SCENARIOS_DIR / "two_link"
+PAYLOADS = (0, 100, 300, 600, 1000)
+#: The hold of the held starts [s]: four times the 1.9 s of K = 0's slow error pole.
+HOLD = "start={hold: 8.0}"
+#: The arm's variants: label, scenario, overrides.
+ARM_VARIANTS = (
+    ("K = 0 (paper), released", "fig3_dt_tdc_0kg", ()),
+    ("K = 0 (paper), held 8 s", "fig3_dt_tdc_0kg", (HOLD,)),
+    ("designed, 7 rad/s, released", "designed_dt_tdc_0kg", ()),
+    ("designed, 7 rad/s, held 8 s", "designed_dt_tdc_0kg", (HOLD,)),
+)
+BANDWIDTHS = (3.0, 5.0, 7.0, 9.0)
+NOISE = (0.0, 1e-4, 3e-4, 1e-3)
+QUANTIZATION = (1e-4, 1e-3)
+
+
+def _sweep(name: str, overrides: Sequence[str], grid: dict[str, list[Any]]
+           ) -> list[dict[str, Any]]:
+    return sweep(scenario.load(TL / f"{name}.yaml", list(overrides)), grid, "report")
+
+
+def two_link_design(report: Report) -> None:
+    """Payload robustness of K = 0 and the designed K, released or held; then the same
+    under sensor noise and quantization, over the design bandwidth."""
+    report.section("Beyond the paper: the error feedback K designed, and the start-up",
+                   "The two-link arm's steps (T = 0.05 s) with K = 0 (the paper) and with K "
+                   "placing every error pole at exp(−ωT), released at t = 0 or held at rest "
+                   "by the controller for 8 s first; error = peak |q − q_d| after t = 3 s.")
+    runs = [scenario.load(TL / f"{name}.yaml") for name in ("fig5_dt_tdc_300kg",
+                                                           "designed_dt_tdc_300kg")]
+    plot_runs(list(zip(("K = 0 (paper), 300 kg", "designed K, 7 rad/s, 300 kg"),
+                       simulate_batch(runs), strict=True)),
+              report.figure("two_link_designed_k_300kg.png", "K = 0 and the designed K"),
+              spec_of(runs[0]).views)
+    table = []
+    for label, name, overrides in ARM_VARIANTS:
+        rows = _sweep(name, overrides, {"plant.payload_mass": list(PAYLOADS)})
+        zero = rows[0]["peak_error_after"]
+        table += [(label, r["plant.payload_mass"], r["status"], r["peak_error_after"],
+                   r["peak_error_after"] / zero, r["control_peak"]) for r in rows]
+    report.table(["variant", "payload [kg]", "status", "error after 3 s [rad]",
+                  "ratio to 0 kg", "peak torque [N·m]"], table)
+    report.text("Under sensor noise (σ [rad]) and quantization (step [rad]): error after "
+                "3 s [mrad] at 0 kg / 300 kg, for K = 0 and the design bandwidth ω [rad/s]:")
+    sensors = [("sensors.noise_std", v) for v in NOISE] + [
+        ("sensors.quantization", v) for v in QUANTIZATION]
+    cells: dict[tuple[str, float], list[str]] = {s: [] for s in sensors}
+    heat = []
+    for key, values in (("sensors.noise_std", NOISE), ("sensors.quantization", QUANTIZATION)):
+        grid = {key: list(values), "plant.payload_mass": [0, 300]}
+        paper = _sweep("fig3_dt_tdc_0kg", (), grid)
+        designed = _sweep("designed_dt_tdc_0kg", (), {"controller.error_bandwidth":
+                                                       list(BANDWIDTHS), **grid})
+        for value in values:
+            for rows in [paper] + [[r for r in designed
+                                    if r["controller.error_bandwidth"] == w]
+                                   for w in BANDWIDTHS]:
+                pair = [r for r in rows if r[key] == value]
+                cells[(key, value)].append(" / ".join(_mrad(r) for r in pair))
+        if key == "sensors.noise_std":
+            heat = [r for r in designed if r["plant.payload_mass"] == 0]
+    report.table(["sensors", "K = 0", *(f"ω = {w:g}" for w in BANDWIDTHS)],
+                 [(f"{key.split('.')[1]} {value:g}", *cells[(key, value)])
+                  for key, value in sensors])
+    plot_heatmap(heat, "controller.error_bandwidth", "sensors.noise_std", "peak_error_after",
+                 report.figure("two_link_design_noise.png", "error against ω and noise"),
+                 "two-link, 0 kg: error after 3 s [rad] against ω and the sensor noise")
+
+
+def _mrad(row: dict[str, Any]) -> str:
+    if str(row["status"]).startswith(("diverged", "error")):
+        return str(row["status"])
+    value = f"{1e3 * float(row['peak_error_after']):.2f}"
+    return value if row["status"] == "converged" else f"{value} ({row['status']})"
