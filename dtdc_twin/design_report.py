@@ -64,7 +64,7 @@ def two_link_design(report: Report) -> None:
     cells: dict[tuple[str, float], list[str]] = {s: [] for s in sensors}
     heat = []
     for key, values in (("sensors.noise_std", NOISE), ("sensors.quantization", QUANTIZATION)):
-        grid = {key: list(values), "plant.payload_mass": [0, 300]}
+        grid: dict[str, list[Any]] = {key: list(values), "plant.payload_mass": [0, 300]}
         paper = _sweep("fig3_dt_tdc_0kg", (), grid)
         designed = _sweep("designed_dt_tdc_0kg", (), {"controller.error_bandwidth":
                                                        list(BANDWIDTHS), **grid})
