@@ -5,13 +5,15 @@ from __future__ import annotations
 import numpy as np
 
 from dtdc_twin.machines.excavator import names
+from dtdc_twin.machines.excavator.levelling import LEVELLING_UNITS, levelling_metrics
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.trajectory import Series, Trajectory
 
 #: The figures of merit `excavator_analysis` gives, with their units.
 METRIC_UNITS = {
     "peak_path_error": "m", "peak_levelling_error": "m", "peak_bucket_angle_drift": "rad",
-    "peak_loop_violation": "m", **{f"rms_velocity_error_{c}": "m/s" for c in names.HINGES}}
+    "peak_loop_violation": "m", **{f"rms_velocity_error_{c}": "m/s" for c in names.HINGES},
+    **LEVELLING_UNITS}
 
 
 def excavator_analysis(trajectory: Trajectory, reference: LinearReference
@@ -23,7 +25,10 @@ def excavator_analysis(trajectory: Trajectory, reference: LinearReference
       (the levelling error of a horizontal stroke) and the bucket-angle drift [rad];
     - per cylinder, the RMS of the true velocity against the joystick set points passed
       through the desired velocity dynamics [m/s];
-    - the peak loop-closure violation [m].
+    - the peak loop-closure violation [m];
+    - the levelling figures over the stroke, the plateaus and the reversals
+      (`levelling.levelling_metrics`: height error [mm], bucket angle drift [deg], speed
+      errors [% of the commanded speed, mm/s]).
 
     Series: ``path/tip`` and ``path/commanded`` (x, z [m]), ``path/error`` (x, z [m],
     φ [rad]).
@@ -41,6 +46,7 @@ def excavator_analysis(trajectory: Trajectory, reference: LinearReference
         "peak_bucket_angle_drift": float(np.max(np.abs(path[:, 2]))),
         "peak_loop_violation": float(np.max(trajectory["truth/constraint"])),
     }
+    out |= levelling_metrics(trajectory, reference, path)
     if "controller/setpoint" in trajectory.series:
         velocity = trajectory["truth/cylinder_velocity"]
         target = reference.simulate(trajectory["controller/setpoint"], velocity[0])
