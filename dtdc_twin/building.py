@@ -1,14 +1,17 @@
 """What the machines' builders share: scenario sections turned into the shared parts
-(reference models, the TDC laws), and errors of a component turned into scenario errors."""
+(reference models, the TDC laws, plug-in controllers), and errors of a component turned
+into scenario errors."""
 
 from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator, Mapping, Sequence
-from typing import Literal
+from types import MappingProxyType
+from typing import Any, Literal
 
 import numpy as np
 
+from dtdc_twin import machines
 from dtdc_twin.config import (
     ContinuousTDCConfig,
     DiscreteTDCConfig,
@@ -19,8 +22,12 @@ from dtdc_twin.config import (
 )
 from dtdc_twin.controllers.base import ControlAffineModel, Controller
 from dtdc_twin.controllers.dt_tdc import DiscreteTDC, FiniteDifferenceState
+from dtdc_twin.controllers.per_row import PerRow, is_batched
 from dtdc_twin.controllers.tdc import TimeDelayControl
 from dtdc_twin.errors import ParameterError, ScenarioError
+from dtdc_twin.plant import Plant, Vector
+from dtdc_twin.plugin_config import PluginControllerConfig
+from dtdc_twin.plugins import ControllerContext
 from dtdc_twin.reference import LinearReference
 
 
@@ -64,6 +71,53 @@ def tdc(config: DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig,
     derivative: Literal["forward", "backward"] = (
         "forward" if isinstance(config, ContinuousTDCConfig) else "backward")
     return TimeDelayControl(model, reference, delay, derivative)
+
+
+def plugin(config: PluginControllerConfig, plant: Plant, reference: LinearReference,
+           machine: str, period: float, source: str) -> Controller:
+    """A plug-in's controller, built by its factory from what a controller may know (the
+    `ControllerContext`: names, units and ranges of the plant's channels, never the plant).
+
+    A single-run controller (``batched = False``) is stepped per simulation by `PerRow`,
+    each simulation with its own instance. A `ParameterError` of the factory is an error at
+    ``controller.<its parameter>``; anything else it raises, or a controller whose period
+    is not the scenario's, an error at ``controller``.
+    """
+    kind = config.kind
+    context = ControllerContext(
+        machine=machine, kind=kind, period=period, reference=reference,
+        input_names=tuple(plant.input_names), sensor_names=tuple(plant.sensor_names),
+        tracked_names=tuple(plant.tracked_names),
+        units=MappingProxyType(dict(machines.spec_of(machine).units)),
+        u_min=_frozen(plant.u_min), u_max=_frozen(plant.u_max),
+        y_min=_frozen(plant.y_min), y_max=_frozen(plant.y_max), options=config.options)
+
+    def make() -> Any:
+        try:
+            return config.plugin.factory(context)
+        except ParameterError as exc:
+            raise ScenarioError(source, f"controller.{exc.parameter}", exc.message) from None
+        except Exception as exc:  # the plug-in's own failure: one line, not a traceback
+            raise ScenarioError(source, "controller", f"plug-in {kind!r} could not build its "
+                                f"controller: {type(exc).__name__}: {exc}") from None
+
+    controller = make()
+    missing = [a for a in ("period", "reset", "step") if not hasattr(controller, a)]
+    if missing:
+        raise ScenarioError(source, "controller", f"plug-in {kind!r} built a "
+                            f"{type(controller).__name__}, which has no {', '.join(missing)} "
+                            "(see dtdc_twin.controllers.base.Controller)")
+    if not isinstance(controller.period, float | int) or \
+            abs(controller.period - period) > 1e-12 * period:
+        raise ScenarioError(source, "controller", f"plug-in {kind!r} built a controller of "
+                            f"period {controller.period!r}, not the scenario's {period} s")
+    return controller if is_batched(controller) else PerRow(controller, make)
+
+
+def _frozen(values: Vector) -> Vector:
+    out = np.array(values, dtype=float)
+    out.setflags(write=False)
+    return out
 
 
 @contextlib.contextmanager

@@ -30,6 +30,8 @@ class Plant(Protocol):
         names. The group ``disturbance`` holds what the controller's δ̂ estimates.
       u_min, u_max: the input range, (p,) each (±inf where unbounded); the plant
         saturates inputs beyond it.
+      y_min, y_max: the sensors' range, (ny,) each (±inf where unbounded): the measured
+        joints' limits for the MuJoCo machines (before noise and quantization).
       model: the MuJoCo model for the recordings' 3D scene, or None.
     """
 
@@ -41,6 +43,8 @@ class Plant(Protocol):
     truth_groups: Mapping[str, tuple[str, ...]]
     u_min: Vector
     u_max: Vector
+    y_min: Vector
+    y_max: Vector
     model: mujoco.MjModel | None
 
     def reset(self) -> None:

@@ -91,6 +91,10 @@ class MujocoPlant:
         self.xpos = self.batch.bind("xpos")
         self.xquat = self.batch.bind("xquat")
         self._measured = np.array([model.joint(j).qposadr[0] for j in measured_joints])
+        joints = [model.joint(j).id for j in measured_joints]
+        limited = model.jnt_limited[joints].astype(bool)
+        self.y_min = np.where(limited, model.jnt_range[joints, 0], -np.inf)
+        self.y_max = np.where(limited, model.jnt_range[joints, 1], np.inf)
         self.events = [sorted(e, key=lambda event: event.time) for e in events] or [[]] * n
         self._body_mass = model.body_mass.copy()
 

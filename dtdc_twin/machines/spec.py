@@ -45,6 +45,8 @@ class MachineSpec:
         the simulations of one batch; scenarios that differ elsewhere run in separate batches.
       views: the panels of its figures and recordings.
       metric_units: the unit of each figure of merit its `analyse` adds.
+      units: the unit of each channel of its inputs, sensors and tracked quantities
+        (``1`` for dimensionless).
       analyse: its own metrics and derived series of a finished run, or None.
     """
 
@@ -54,4 +56,5 @@ class MachineSpec:
     batch_keys: tuple[str, ...] = ()
     views: tuple[View, ...] = DEFAULT_VIEWS
     metric_units: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
+    units: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
     analyse: Analysis | None = None

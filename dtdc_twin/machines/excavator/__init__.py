@@ -17,6 +17,7 @@ from dtdc_twin.machines.excavator.config import (
     CylinderTDCConfig,
     ExcavatorPlantConfig,
     ExcavatorScenario,
+    ValvePIConfig,
 )
 from dtdc_twin.machines.excavator.controllers import (
     CylinderTDC,
@@ -29,6 +30,7 @@ from dtdc_twin.machines.excavator.joystick import JoystickLayer
 from dtdc_twin.machines.excavator.kinematics import ExcavatorGeometry
 from dtdc_twin.machines.excavator.plant import ExcavatorPlant
 from dtdc_twin.machines.spec import MachineSpec, View
+from dtdc_twin.plugin_config import PluginControllerConfig
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.simulation import Parts
 
@@ -80,12 +82,17 @@ def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
                             "cylinder velocity dynamics share one time constant (allowed: a "
                             f"scalar), got {tau.tolist()}")
     reference = building.reference(first, 3, source)
-    return Parts(plant, _controller(first, plant, reference, source), reference)
+    config = first.controller
+    controller = (
+        building.plugin(config, plant, reference, "excavator", first.period, source)
+        if isinstance(config, PluginControllerConfig) else
+        _controller(first, config, plant, reference, source))
+    return Parts(plant, controller, reference)
 
 
-def _controller(scenario: ExcavatorScenario, plant: ExcavatorPlant,
-                reference: LinearReference, source: str) -> JoystickCascade:
-    config = scenario.controller
+def _controller(scenario: ExcavatorScenario, config: CylinderTDCConfig | ValvePIConfig,
+                plant: ExcavatorPlant, reference: LinearReference,
+                source: str) -> JoystickCascade:
     try:
         characteristic = ValveCharacteristic.load(config.characteristic or str(SHIPPED))
     except ModelError as exc:
@@ -123,4 +130,7 @@ VIEWS = (
 
 SPEC = MachineSpec(kind="excavator", scenario=ExcavatorScenario, build=build,
                    batch_keys=("plant.payload_mass", "plant.q0", "plant.hydraulics"),
-                   views=VIEWS, metric_units=METRIC_UNITS, analyse=excavator_analysis)
+                   views=VIEWS, metric_units=METRIC_UNITS, analyse=excavator_analysis,
+                   units={"u_boom": "1", "u_stick": "1", "u_bucket": "1", "s_boom": "m",
+                          "s_stick": "m", "s_bucket": "m", "vx": "m/s", "vz": "m/s",
+                          "omega": "rad/s"})

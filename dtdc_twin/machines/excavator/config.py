@@ -14,6 +14,7 @@ from dtdc_twin.config import (
     Strict,
     all_positive,
 )
+from dtdc_twin.plugin_config import ControllerKinds, PluginControllerConfig
 from dtdc_twin.signals import Signal
 
 
@@ -75,7 +76,8 @@ class JoystickConfig(Strict):
         return all_positive(v)
 
 
-ExcavatorController = Annotated[CylinderTDCConfig | ValvePIConfig, Field(discriminator="kind")]
+ExcavatorController = Annotated[CylinderTDCConfig | ValvePIConfig | PluginControllerConfig,
+                                ControllerKinds("excavator")]
 
 
 class ExcavatorScenario(ScenarioBase):

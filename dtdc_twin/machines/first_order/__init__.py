@@ -13,6 +13,7 @@ from dtdc_twin.machines.first_order.config import FirstOrderScenario
 from dtdc_twin.machines.first_order.plant import FirstOrderPlant
 from dtdc_twin.machines.spec import MachineSpec
 from dtdc_twin.plant import Vector
+from dtdc_twin.plugin_config import PluginControllerConfig
 from dtdc_twin.simulation import Parts
 
 
@@ -40,10 +41,13 @@ def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
         breakpoints=d.breakpoints() if d else (), max_step=first.plant.max_step,
         filter_time_constant=first.sensors.lowpass_time_constant)
     reference = building.reference(first, 1, sources[0])
-    controller = building.tdc(first.controller, DESIGN_MODEL, reference, 1, first.period,
-                              sources[0])
+    config = first.controller
+    controller = (
+        building.plugin(config, plant, reference, "first_order", first.period, sources[0])
+        if isinstance(config, PluginControllerConfig) else
+        building.tdc(config, DESIGN_MODEL, reference, 1, first.period, sources[0]))
     return Parts(plant, controller, reference)
 
 
 SPEC = MachineSpec(kind="first_order", scenario=FirstOrderScenario, build=build,
-                   batch_keys=("plant.x0",))
+                   batch_keys=("plant.x0",), units={"x": "1", "u": "1/s"})

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import model_validator
 
 from dtdc_twin.config import (
     ContinuousTDCConfig,
@@ -16,6 +16,7 @@ from dtdc_twin.config import (
     ScenarioBase,
     Strict,
 )
+from dtdc_twin.plugin_config import ControllerKinds, PluginControllerConfig
 from dtdc_twin.signals import Signal
 
 
@@ -28,8 +29,9 @@ class FirstOrderPlantConfig(Strict):
     max_step: PositiveFloat = 5e-3
 
 
-FirstOrderController = Annotated[DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig,
-                                 Field(discriminator="kind")]
+FirstOrderController = Annotated[
+    DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig | PluginControllerConfig,
+    ControllerKinds("first_order")]
 
 
 class FirstOrderScenario(ScenarioBase):

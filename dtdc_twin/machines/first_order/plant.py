@@ -49,6 +49,7 @@ class FirstOrderPlant:
         self.max_step = max_step
         self.filter_time_constant = filter_time_constant
         self.u_min, self.u_max = np.full(1, -np.inf), np.full(1, np.inf)
+        self.y_min, self.y_max = np.full(1, -np.inf), np.full(1, np.inf)
         self.reset()
 
     def reset(self) -> None:

@@ -16,6 +16,7 @@ from dtdc_twin.machines.two_link.config import ComputedTorqueConfig, PIDConfig, 
 from dtdc_twin.machines.two_link.design import manipulator_design_model
 from dtdc_twin.machines.two_link.plant import TwoLinkArmPlant, home
 from dtdc_twin.machines.two_link.point_mass import PointMassArm
+from dtdc_twin.plugin_config import PluginControllerConfig
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.simulation import Parts
 
@@ -46,6 +47,9 @@ def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
 def _controller(scenario: TwoLinkScenario, arm: PointMassArm, plant: TwoLinkArmPlant,
                 reference: LinearReference, source: str) -> Controller:
     config, m = scenario.controller, reference.n_inputs
+    if isinstance(config, PluginControllerConfig):
+        return building.plugin(config, plant, reference, "two_link_arm", scenario.period,
+                               source)
     if isinstance(config, PIDConfig):
         kp, ki, kd = (building.per_channel(g, m, f"controller.{k}", source)
                       for k, g in (("kp", config.kp), ("ki", config.ki), ("kd", config.kd)))
@@ -61,4 +65,5 @@ def _controller(scenario: TwoLinkScenario, arm: PointMassArm, plant: TwoLinkArmP
 
 
 SPEC = MachineSpec(kind="two_link_arm", scenario=TwoLinkScenario, build=build,
-                   batch_keys=("plant.payload_mass", "plant.payload_changes", "plant.q0"))
+                   batch_keys=("plant.payload_mass", "plant.payload_changes", "plant.q0"),
+                   units={"q1": "rad", "q2": "rad", "tau1": "N·m", "tau2": "N·m"})

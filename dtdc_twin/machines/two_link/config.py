@@ -15,6 +15,7 @@ from dtdc_twin.config import (
     SecondOrderReferenceConfig,
     Strict,
 )
+from dtdc_twin.plugin_config import ControllerKinds, PluginControllerConfig
 
 PayloadMass = Annotated[float, Field(ge=0.0, le=5000.0)]
 
@@ -56,8 +57,9 @@ class ComputedTorqueConfig(Strict):
     kd: FloatOrList
 
 
-TwoLinkController = Annotated[DiscreteTDCConfig | PIDConfig | ComputedTorqueConfig,
-                              Field(discriminator="kind")]
+TwoLinkController = Annotated[
+    DiscreteTDCConfig | PIDConfig | ComputedTorqueConfig | PluginControllerConfig,
+    ControllerKinds("two_link_arm")]
 
 
 class TwoLinkScenario(ScenarioBase):
