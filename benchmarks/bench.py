@@ -26,7 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -209,7 +209,7 @@ class _Loop:
 
     def __init__(self, cascade: JoystickCascade) -> None:
         self.loop, self.period = cascade.loop, cascade.period
-        self.channels: dict[str, tuple[str, ...]] = {}
+        self.channels: Mapping[str, tuple[str, ...]] = {}
 
     def reset(self, n: int) -> None:
         self.loop.reset(n)
@@ -244,7 +244,7 @@ def monte_carlo(name: str, keys: dict[str, tuple[Any, Any]], runs: int,
     base = scenario.load(path)
     rng = np.random.default_rng(0)
     scenarios: list[ScenarioBase] = [
-        scenario.with_overrides(base, [f"{k}={rng.uniform(lo, hi).tolist()!r}"
+        scenario.with_overrides(base, [f"{k}={np.asarray(rng.uniform(lo, hi)).tolist()!r}"
                                        for k, (lo, hi) in keys.items()] + [f"seed={i}"],
                                 "bench") for i in range(runs)]
     start = time.perf_counter()

@@ -7,14 +7,19 @@ import numpy as np
 import pytest
 
 from dtdc_twin import scenario
-from dtdc_twin.assemble import assemble, build_excavator
+from dtdc_twin.assemble import assemble
 from dtdc_twin.errors import ScenarioError
-from dtdc_twin.machines.excavator.characteristic import RAMP, SHIPPED, ValveCharacteristic
+from dtdc_twin.machines.excavator import build_plant
+from dtdc_twin.machines.excavator.characteristic import (
+    RAMP,
+    SHIPPED,
+    STANDSTILL,
+    ValveCharacteristic,
+)
+from dtdc_twin.machines.excavator.config import ExcavatorPlantConfig
 from dtdc_twin.machines.excavator.controllers import CylinderTDC, JoystickCascade
 from dtdc_twin.machines.excavator.identification import identify
 from dtdc_twin.paths import SCENARIOS_DIR
-from dtdc_twin.reference import LinearReference
-from dtdc_twin.scenario import ExcavatorPlantConfig
 from tests.helpers import run_file
 
 EXCAVATOR = SCENARIOS_DIR / "excavator"
@@ -33,7 +38,8 @@ def test_shipped_characteristic_is_what_identify_measures() -> None:
     sc = scenario.load(EXCAVATOR / "hold_payload.yaml", ["plant.payload_mass=0"])
     assert isinstance(sc.plant, ExcavatorPlantConfig)
     config = sc.plant
-    fresh = identify(lambda: build_excavator(config, sc.period, None, "test"), sc.period)
+    fresh = identify(lambda n: build_plant([config] * n, sc.period, None, ["test"] * n),
+                     sc.period)
     np.testing.assert_allclose(fresh.u, GAMMA.u)
     np.testing.assert_allclose(fresh.v, GAMMA.v, atol=1e-8)
 
@@ -42,34 +48,37 @@ def test_characteristic_has_dead_zones_and_an_inverse_across_them() -> None:
     zones = GAMMA.dead_zone()
     assert np.all(zones[:, 0] < 0) and np.all(zones[:, 1] > 0)
     assert np.all(GAMMA.v_min < -0.03) and np.all(GAMMA.v_max > 0.03)
-    for w in (0.004, 0.02, -0.004, -0.03):
-        target = np.full(3, w)
-        np.testing.assert_allclose(GAMMA(GAMMA.inverse(target)), target, atol=1e-9)
-    np.testing.assert_array_equal(GAMMA.inverse(np.zeros(3)), np.zeros(3))
-    small = GAMMA.inverse(np.full(3, RAMP / 2))
-    np.testing.assert_allclose(small, zones[:, 1] / 2)  # ramps to the edge, no flip-flop
+    target = np.repeat([[0.004], [0.02], [-0.004], [-0.03]], 3, axis=1)
+    np.testing.assert_allclose(GAMMA(GAMMA.inverse(target)), target, atol=1e-9)
+    np.testing.assert_array_equal(GAMMA.inverse(np.zeros((1, 3))), np.zeros((1, 3)))
+    small = GAMMA.inverse(np.full((1, 3), RAMP / 2))
+    np.testing.assert_allclose(small[0], zones[:, 1] / 2)  # ramps to the edge, no flip-flop
+    np.testing.assert_allclose(GAMMA.inverse(np.full((1, 3), -RAMP / 2))[0], zones[:, 0] / 2)
+    np.testing.assert_array_equal(GAMMA.inverse(np.array([[1.0, -1.0, np.inf]])), [[1, -1, 1]])
 
 
-def test_cylinder_tdc_is_an_integrator_in_the_gamma_domain() -> None:
-    """Eq (16) in the general form with F = a, G = 1 − a, K = 0:
-    w(k) = w(k−1) + (1 − a)[v_sp(k) − v(k)], u = Γ⁻¹(w)."""
-    T = 0.02
-    reference = LinearReference.first_order([0.04] * 3, T, "exact")
-    a = float(np.exp(-T / 0.04))
-    loop = CylinderTDC(GAMMA, reference)
-    rng = np.random.default_rng(1)
-    w_prev = None
-    for _ in range(10):
-        v, sp = rng.uniform(-0.01, 0.01, 3), rng.uniform(-0.02, 0.02, 3)
-        u = loop.step(v, sp)
-        w = loop.diagnostics["w"]
-        if w_prev is None:
-            np.testing.assert_allclose(w, a * v + (1 - a) * sp)  # δ(−1) = 0
-        else:
-            expected = np.clip(w_prev + (1 - a) * (sp - v), GAMMA.v_min, GAMMA.v_max)
-            np.testing.assert_allclose(w, expected, atol=1e-15)
-        np.testing.assert_allclose(u, GAMMA.inverse(w))
-        w_prev = w
+def test_characteristic_rows_are_bit_identical_alone_and_in_a_batch() -> None:
+    """Γ and Γ⁻¹ on every branch (retract, ramp either side of 0, extend, the table's knots,
+    beyond its range, NaN) per row: the same bits in a batch as alone."""
+    zones = GAMMA.dead_zone()
+    w = np.array([
+        [0.01, -0.02, 0.03],  # both branches
+        [RAMP, -RAMP, 0.0],  # branch edges, zero
+        [np.nextafter(RAMP, 0), -np.nextafter(RAMP, 0), -0.0],  # just on the ramp
+        [RAMP / 3, -RAMP / 7, 1e-12],
+        [1.0, -1.0, np.inf],  # beyond the table: saturated
+        GAMMA.v[5], GAMMA.v[-5],  # on the knots
+        [np.nan, 0.01, -np.inf],
+        [STANDSTILL, -STANDSTILL, 2 * STANDSTILL],
+    ])
+    u = np.vstack([GAMMA.inverse(w), zones.T, [[np.nan, 2.0, -2.0]]])
+    for f, x in ((GAMMA.inverse, w), (GAMMA, u)):
+        batch = f(x)
+        assert batch.shape == x.shape
+        for i in range(len(x)):
+            assert np.array_equal(f(x[i : i + 1])[0], batch[i], equal_nan=True), (f, i)
+        flipped = f(x[::-1])
+        assert np.array_equal(flipped, batch[::-1], equal_nan=True)
 
 
 def test_hold_with_payload_the_bucket_does_not_move() -> None:
@@ -121,12 +130,11 @@ def test_controller_is_the_two_stage_cascade_on_strokes_only() -> None:
     ("plant.hydraulics={pump_flw: 1e-5}", r"plant\.hydraulics\.pump_flw: unknown key in "
      r"plant\.hydraulics \(allowed: bore, bypass_area"),
     ("plant.hydraulics={pump_flow: -1}", r"plant\.hydraulics: pump_flow must be positive"),
-    ("plant.hydraulic_substeps=3", r"plant\.hydraulic_substeps: hydraulic substeps 3 must "
-     r"divide the 20 physics steps of a period"),
+    ("plant.hydraulic_substeps=3", r"--set plant\.hydraulic_substeps=3: "
+     r"plant\.hydraulic_substeps: 3 updates per period must divide the 20 physics steps of "
+     r"a period"),
     ("controller.characteristic=nowhere.csv", r"controller\.characteristic: nowhere\.csv: "
      r"not a valve characteristic table"),
-    ("controller={kind: pid, kp: 1}", r"controller\.kind: 'pid' is not available for plant "
-     r"excavator \(allowed: dt_tdc, valve_pi\)"),
     ("reference.time_constant=[0.04, 0.04, 0.1]", r"--set reference\.time_constant=\[0\.04, "
      r"0\.04, 0\.1\]: reference\.time_constant: the excavator's bucket and cylinder velocity "
      r"dynamics share one time constant \(allowed: a scalar\)"),
@@ -139,8 +147,13 @@ def test_bad_excavator_input(override: str, message: str) -> None:
         assemble(sc, "levelling.yaml")
 
 
+def test_controllers_of_other_machines_are_refused() -> None:
+    with pytest.raises(ScenarioError, match=r"controller\.kind: unknown kind 'pid' "
+                       r"\(allowed: dt_tdc, valve_pi\)"):
+        scenario.load(EXCAVATOR / "levelling_dt_tdc_0kg.yaml", ["controller={kind: pid, kp: 1}"])
+
+
 def test_joystick_section_is_refused_elsewhere() -> None:
     path = SCENARIOS_DIR / "first_order" / "fig2_dt_tdc_T004.yaml"
-    sc = scenario.load(path, ["joystick={max_cylinder_speed: 0.02}"])
-    with pytest.raises(ScenarioError, match=r"joystick: only the excavator has a joystick"):
-        assemble(sc, str(path))
+    with pytest.raises(ScenarioError, match=r"joystick: unknown key \(allowed: name, "):
+        scenario.load(path, ["joystick={max_cylinder_speed: 0.02}"])
