@@ -3,6 +3,7 @@ to simulate scenarios (`simulate`, `simulate_batch`)."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
@@ -10,10 +11,11 @@ import numpy as np
 
 from dtdc_twin import machines
 from dtdc_twin.config import ScenarioBase
+from dtdc_twin.controllers.per_row import PerRow, is_batched
 from dtdc_twin.errors import DtdcError, ScenarioError
 from dtdc_twin.machines.spec import MachineSpec
 from dtdc_twin.sensors import SampledSensors
-from dtdc_twin.simulation import Judge, Simulation, run_batch
+from dtdc_twin.simulation import Judge, Simulation, run, run_batch
 from dtdc_twin.trajectory import Trajectory
 
 #: Scenario keys that may differ between the simulations of a batch, whatever the machine:
@@ -84,15 +86,42 @@ def _assemble(batch: list[ScenarioBase], sources: list[str]) -> Simulation:
     sensors = SampledSensors([s.sensors.noise_std for s in batch],
                              [s.sensors.quantization for s in batch], [s.seed for s in batch])
     metrics = first.metrics
+
+    def single(i: int) -> Simulation:
+        return _assemble([batch[i]], [sources[i]])
+
     return Simulation(parts.plant, parts.controller, parts.reference, inputs, first.period,
                       sensors, Judge(metrics.max_abs_error, metrics.tolerance,
-                                     metrics.final_window), spec.analyse)
+                                     metrics.final_window), spec.analyse,
+                      controller_name=first.controller.kind,
+                      single=single if len(batch) > 1 else None)
 
 
-def simulate(scenario: ScenarioBase, source: str = "scenario",
-             poses: bool = False) -> Trajectory:
-    """Run one scenario (a batch of one). `poses`: log the body poses (3D recordings)."""
-    return simulate_batch([scenario], [source], poses)[0]
+def simulate(scenario: ScenarioBase, source: str = "scenario", poses: bool = False,
+             controller: Any = None) -> Trajectory:
+    """Run one scenario (a batch of one). `poses`: log the body poses (3D recordings).
+
+    `controller`: an object to run instead of the scenario's controller, of the batched
+    protocol (`dtdc_twin.controllers.base.Controller`, stepped with (1, k) arrays) or a
+    single-run one (``batched = False``, 1-D arrays); its ``period`` must be the
+    scenario's.
+    """
+    if controller is None:
+        return simulate_batch([scenario], [source], poses)[0]
+    return run(with_controller(assemble(scenario, source), controller), poses)
+
+
+def with_controller(simulation: Simulation, controller: Any) -> Simulation:
+    """The simulation with `controller` (an object, see `simulate`) instead of its own."""
+    missing = [a for a in ("period", "reset", "step") if not hasattr(controller, a)]
+    if missing:
+        raise DtdcError(f"controller {type(controller).__name__} has no "
+                        f"{', '.join(missing)} (see dtdc_twin.controllers.base.Controller)")
+    if not is_batched(controller):
+        controller = PerRow(controller)
+    name = type(controller.first if isinstance(controller, PerRow) else controller).__name__
+    return dataclasses.replace(simulation, controller=controller, controller_name=name,
+                               single=None)
 
 
 def simulate_batch(scenarios: Sequence[ScenarioBase], sources: Sequence[str] | None = None,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 
@@ -22,7 +23,8 @@ class Summary:
       peak_error, rms_error: over the whole run.
       peak_error_after, rms_error_after: for t ≥ the scenario's transient time.
       final_error: max |e| over the final window.
-      control_rms, control_peak: control effort, RMS and max |u| (pooled over inputs).
+      control_rms, control_peak: control effort, RMS and max |u| (pooled over inputs),
+        over the samples whose control is finite.
       sim_time, wall_time [s], real_time_factor: simulated / wall-clock time.
       extras: the plant's own metrics (`Trajectory.metrics`).
     """
@@ -48,6 +50,7 @@ class Summary:
 
 def summarize(trajectory: Trajectory, config: MetricsConfig) -> Summary:
     t, e, u = trajectory.t, trajectory["error"], trajectory["control"]
+    u = u[np.all(np.isfinite(u), axis=1)]  # a failed run has no control at its last sample
     after = e[t >= config.transient - 1e-12]
     if after.size == 0:
         after = e[-1:]
@@ -60,8 +63,8 @@ def summarize(trajectory: Trajectory, config: MetricsConfig) -> Summary:
         peak_error_after=float(np.max(np.abs(after))),
         rms_error_after=float(np.sqrt(np.mean(after**2))),
         final_error=final_error(trajectory, config.final_window),
-        control_rms=float(np.sqrt(np.mean(u**2))),
-        control_peak=float(np.max(np.abs(u))),
+        control_rms=float(np.sqrt(np.mean(u**2))) if u.size else math.nan,
+        control_peak=float(np.max(np.abs(u))) if u.size else math.nan,
         sim_time=sim_time,
         wall_time=wall,
         real_time_factor=sim_time / wall if wall > 0 else float("inf"),

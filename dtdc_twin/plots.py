@@ -51,6 +51,9 @@ def plot_runs(runs: Sequence[tuple[str, Trajectory]], path: str | Path,
     fig.tight_layout()
     _save(fig, path)
 
+#: How the status of a run that did not finish begins.
+_FAILED = ("diverged", "failed", "error")
+
 
 def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
                group_key: str | None, path: str | Path, title: str) -> None:
@@ -62,12 +65,12 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
         groups.setdefault(row.get(group_key) if group_key else None, []).append(row)
     finite = [float(r[metric]) for r in rows
               if isinstance(r.get(metric), float) and np.isfinite(r[metric])
-              and not str(r["status"]).startswith(("diverged", "error"))]
+              and not str(r["status"]).startswith(_FAILED)]
     top = max(finite) * 3 if finite else 1.0
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for index, (group, members) in enumerate(groups.items()):
         members = sorted(members, key=lambda r: float(r[x_key]))
-        ok = [r for r in members if not str(r["status"]).startswith(("diverged", "error"))]
+        ok = [r for r in members if not str(r["status"]).startswith(_FAILED)]
         bad = [r for r in members if r not in ok]
         label = f"{group_key} = {group}" if group_key else metric
         color = colors[index % len(colors)]
@@ -98,7 +101,7 @@ def plot_heatmap(rows: Sequence[Mapping[str, Any]], x_key: str, y_key: str, metr
     crosses = []
     for row in rows:
         at = (ys.index(float(row[y_key])), xs.index(float(row[x_key])))
-        if str(row["status"]).startswith(("diverged", "error")):
+        if str(row["status"]).startswith(_FAILED):
             crosses.append(at)
         else:
             cells[at] = float(row[metric])

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,8 +38,10 @@ class Parts:
 
 @dataclass(frozen=True)
 class Judge:
-    """How runs end and are judged: ``diverged`` once any |e| > `max_abs_error` (or e or u is
-    not finite), ``converged`` if |e| ≤ `tolerance` over the last `final_window` [s]."""
+    """How runs end and are judged: ``diverged`` once any |e| > `max_abs_error` (or e is
+    not finite), ``failed`` once the controller raises or returns a control of the wrong
+    shape or not finite, ``converged`` if |e| ≤ `tolerance` over the last `final_window`
+    [s]."""
 
     max_abs_error: float
     tolerance: float
@@ -59,6 +61,11 @@ class Simulation:
       sensors: the sampling noise and quantization of each simulation.
       judge: the stop rule and the convergence test.
       analyse: the machine's own metrics of a finished run, or None.
+      controller_name: names the controller in the status of a run it failed (default:
+        its class name).
+      single: i → the simulation of run i alone, or None. When the controller fails in a
+        batch (it raised, or returned the wrong shape), no run can be blamed, so
+        `run_batch` runs each stopped one again alone with it.
     """
 
     plant: Plant
@@ -69,6 +76,8 @@ class Simulation:
     sensors: SampledSensors
     judge: Judge
     analyse: Analysis | None = None
+    controller_name: str = ""
+    single: Callable[[int], Simulation] | None = None
 
     def __post_init__(self) -> None:
         periods = {"plant": self.plant.period, "controller": self.controller.period,
@@ -104,8 +113,9 @@ class Stepper:
     At each t_k: `observe` samples the sensors and the truth, records them, and stops a
     simulation as ``diverged`` when its tracking error is beyond the bound or not finite;
     `record` logs u(k) (and the controller's diagnostics) and stops a simulation whose u is
-    not finite; `advance` holds u(k) over one period on the simulations still running. A
-    stopped simulation keeps its data and is not advanced any more; the others go on.
+    not finite as ``failed``; `advance` holds u(k) over one period on the simulations still
+    running. A stopped simulation keeps its data and is not advanced any more; the others
+    go on.
 
     Args:
       simulation: what to step.
@@ -129,6 +139,8 @@ class Stepper:
         self.active = np.ones(n, dtype=bool)
         self.last = np.full(n, sim.n_samples)
         self.reason = [""] * n
+        self.status = ["completed"] * n
+        self.shared_fault = np.zeros(n, dtype=bool)
         self.logs: dict[str, Vector] = {}
         self.diagnostics: dict[str, Vector] = {}
         self._size = size
@@ -167,9 +179,10 @@ class Stepper:
                    f"= {sim.judge.max_abs_error:g} or is not finite")
         return y
 
-    def record(self, u: Vector, diagnostics: Mapping[str, Vector] | None = None) -> None:
+    def record(self, u: Vector, diagnostics: Mapping[str, Vector] | None = None,
+               source: str = "the agent") -> None:
         """Record u(k), (n, p), and the controller's diagnostics at t_k; a simulation whose
-        u is not finite stops there."""
+        u is not finite stops there as ``failed``, the reason naming `source`."""
         u = np.asarray(u, dtype=float)
         plant = self.simulation.plant
         if u.shape != (self.simulation.n, len(plant.input_names)):
@@ -179,7 +192,16 @@ class Stepper:
         self._log(self.logs, "control", u)
         for name, value in (diagnostics or {}).items():
             self._log(self.diagnostics, name, value)
-        self._stop(self.active & ~np.all(np.isfinite(u), axis=1), "the control is not finite")
+        bad = self.active & ~np.all(np.isfinite(u), axis=1)
+        for i in np.flatnonzero(bad):
+            self._stop(np.arange(self.simulation.n) == i, f"{source} returned a non-finite "
+                       f"control at sample {self.k}: u = {u[i].tolist()}", "failed")
+
+    def fail(self, reason: str) -> None:
+        """Stop every running simulation at t_k as ``failed``: the controller failed the
+        whole batch (it raised, or returned the wrong shape); u(k) is not recorded."""
+        self.shared_fault |= self.active
+        self._stop(self.active.copy(), reason, "failed")
 
     def advance(self) -> Vector:
         """Hold the recorded u(k) over [t_k, t_k+1) on the running simulations and observe
@@ -189,11 +211,12 @@ class Stepper:
         self.k += 1
         return self.observe()
 
-    def _stop(self, which: NDArray[np.bool_], reason: str) -> None:
+    def _stop(self, which: NDArray[np.bool_], reason: str, status: str = "diverged") -> None:
         for i in np.flatnonzero(which):
             self.active[i] = False
             self.last[i] = self.k
             self.reason[i] = reason
+            self.status[i] = status
 
     def _log(self, into: dict[str, Vector], name: str, value: Vector) -> None:
         log = into.get(name)
@@ -224,11 +247,13 @@ class Stepper:
             series["desired"] = Series(tracked, self.desired[i, rows])
             series["error"] = Series(tracked, series["tracked"].values - self.desired[i, rows])
             for name, values in self.diagnostics.items():
-                named = channels.get(name) or _state_names(tracked, values.shape[2])
+                named = channels.get(name) if isinstance(channels, Mapping) else None
+                if not isinstance(named, tuple | list) or len(named) != values.shape[2]:
+                    named = _state_names(tracked, values.shape[2])
                 series[f"controller/{name}"] = Series(tuple(named), values[i, rows])
             stopped = bool(self.reason[i])
             trajectory = Trajectory(
-                t=t[rows], series=series, status="diverged" if stopped else "completed",
+                t=t[rows], series=series, status=self.status[i],
                 diverged_at=float(t[self.last[i]]) if stopped else None,
                 wall_time=self.wall_time / sim.n, reason=self.reason[i],
                 body_poses=None if self._pose_log is None else self._pose_log[i, rows])
@@ -257,22 +282,74 @@ def final_error(trajectory: Trajectory, final_window: float) -> float:
 def run_batch(simulation: Simulation, poses: bool = False) -> list[Trajectory]:
     """Close the loop with the simulation's controller; one trajectory per simulation.
 
+    A controller that raises, returns a control or a diagnostic of the wrong shape, or a
+    control that is not finite stops the simulations concerned as ``failed``, the reason
+    naming the controller and the sample; what was logged before stays as it was. When
+    that is the whole batch's fault, the runs it stopped are run again alone
+    (`Simulation.single`), so that each run's status is its own.
+
     The controller's wall time is included in each trajectory's `wall_time` (the batch's
     loop time divided by n). `poses`: log the body poses (for 3D recordings).
     """
     controller = simulation.controller
+    name = f"controller {simulation.controller_name or type(controller).__name__!r}"
     stepper = Stepper(simulation, poses)
     start = time.perf_counter()
-    controller.reset(simulation.n)
     y = stepper.reset()
-    while True:
-        u = controller.step(y, stepper.reference_input)
-        stepper.record(u, controller.diagnostics)
+    try:
+        controller.reset(simulation.n)
+        running = True
+    except Exception as exc:  # the controller's bug: the run's status says so
+        stepper.fail(f"{name} raised {type(exc).__name__} in reset: {exc}")
+        running = False
+    while running:
+        try:
+            u = controller.step(y, stepper.reference_input)
+            diagnostics = controller.diagnostics
+        except Exception as exc:
+            stepper.fail(f"{name} raised {type(exc).__name__} at sample {stepper.k}: {exc}")
+            break
+        fault = _malformed(u, diagnostics, stepper)
+        if fault:
+            stepper.fail(f"{name} {fault} at sample {stepper.k}")
+            break
+        stepper.record(u, diagnostics, name)
         if stepper.done:
             break
         y = stepper.advance()
     stepper.wall_time = time.perf_counter() - start
-    return stepper.trajectories()
+    trajectories = stepper.trajectories()
+    if simulation.n > 1 and simulation.single is not None:
+        for i in np.flatnonzero(stepper.shared_fault):
+            trajectories[i] = run(simulation.single(int(i)), poses)
+    return trajectories
+
+
+def _malformed(u: object, diagnostics: object, stepper: Stepper) -> str:
+    """What is wrong with a controller's output at a sample ("" if nothing): u must be
+    (n, p) numbers, the diagnostics a mapping of (n, k) numbers, k the same at every
+    sample."""
+    sim = stepper.simulation
+    shape = (sim.n, len(sim.plant.input_names))
+    try:
+        u_shape = np.shape(np.asarray(u, dtype=float))
+    except (TypeError, ValueError):
+        return f"returned a control that is not an array of numbers ({type(u).__name__})"
+    if u_shape != shape:
+        return f"returned a control of shape {u_shape}, expected (n, p) = {shape}"
+    if not isinstance(diagnostics, Mapping):
+        return f"has diagnostics that are not a mapping ({type(diagnostics).__name__})"
+    for key, value in diagnostics.items():
+        try:
+            d_shape = np.shape(np.asarray(value, dtype=float))
+        except (TypeError, ValueError):
+            return f"returned a diagnostic {key!r} that is not an array of numbers"
+        known = stepper.diagnostics.get(key)
+        if len(d_shape) != 2 or d_shape[0] != sim.n or (
+                known is not None and d_shape[1] != known.shape[2]):
+            expected = f"({sim.n}, {known.shape[2]})" if known is not None else f"({sim.n}, k)"
+            return f"returned a diagnostic {key!r} of shape {d_shape}, expected {expected}"
+    return ""
 
 
 def run(simulation: Simulation, poses: bool = False) -> Trajectory:

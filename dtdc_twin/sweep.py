@@ -266,8 +266,8 @@ def _record(task: Task, trajectory: Trajectory, summary: Summary, path: Path,
 
 
 def failed(row: Mapping[str, Any]) -> bool:
-    """Whether the row's run diverged or raised."""
-    return str(row.get("status")).startswith(("diverged", "error"))
+    """Whether the row's run diverged, its controller failed it, or it raised."""
+    return str(row.get("status")).startswith(("diverged", "failed", "error"))
 
 
 def aggregate(rows: Iterable[Mapping[str, Any]], keys: Sequence[str], metric: str) -> list[Row]:

@@ -32,9 +32,11 @@ class Trajectory:
         joystick), ``desired`` (reference-model output), ``error``
         (tracked − desired), ``control`` (u(k), held over [t_k, t_k+1)), ``truth/<group>``; plus
         ``controller/<name>`` diagnostics and plant extras.
-      status: ``converged``, ``completed`` or ``diverged``.
-      diverged_at: time [s] the run was stopped, if it diverged.
-      reason: why it was stopped (an error beyond the bound, a non-finite control), or "".
+      status: ``converged``, ``completed``, ``diverged`` (the error left its bound) or
+        ``failed`` (the controller raised, or returned a wrong or non-finite control).
+      diverged_at: time [s] the run was stopped, if it diverged or failed.
+      reason: why it was stopped (an error beyond the bound; what the controller did and
+        at which sample), or "".
       wall_time: wall-clock time of the simulation loop [s]; for a run of a batch, the
         batch's loop time divided by its number of simulations.
       body_poses: for MuJoCo plants, every body's pose per sample, (N, nbody, 7):
@@ -56,7 +58,10 @@ class Trajectory:
 
     @property
     def status_text(self) -> str:
-        """The status as printed: ``diverged at t = 1.234 s`` for a diverged run."""
+        """The status as printed: ``diverged at t = 1.234 s`` for a diverged run,
+        ``failed at t = 1.234 s: <reason>`` for a run its controller failed."""
+        if self.status == "failed" and self.diverged_at is not None:
+            return f"failed at t = {self.diverged_at:.3f} s: {self.reason}"
         if self.diverged_at is not None:
             return f"diverged at t = {self.diverged_at:.3f} s"
         return self.status

@@ -36,6 +36,7 @@ class PerRow:
     def __init__(self, first: Any, make: Callable[[], Any] | None = None) -> None:
         self.period: float = first.period
         self.channels: Mapping[str, tuple[str, ...]] = getattr(first, "channels", {})
+        self.first = first
         self._make = make
         self._pool = [first]
         self._rows: list[Any] = []
