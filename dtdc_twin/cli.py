@@ -81,6 +81,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("scenarios", type=Path, nargs="+")
     p.set_defaults(command=_check)
 
+    p = sub.add_parser("robustness", parents=[overrides],
+                       help="run a scenario's controller at several payloads, check bounds "
+                       "(exit 1 if one is exceeded)")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--payloads", metavar="M1,M2,...",
+                   help="payload masses [kg] (default: the machine's, e.g. 0,100,300,600,1000 "
+                   "for the arm)")
+    p.add_argument("--bound", dest="bounds", action="append", default=[],
+                   metavar="NAME[@PAYLOAD]=LIMIT",
+                   help="e.g. peak_error_rad=0.08 or peak_error_ratio@300=3.5 (repeatable; "
+                   "an unknown NAME lists them all)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(command=_robustness)
+
     p = sub.add_parser("sweep", parents=[overrides],
                        help="run a scenario over a grid of keys and Monte-Carlo samples")
     p.add_argument("scenario", type=Path)
@@ -232,6 +246,17 @@ def _check(args: argparse.Namespace) -> int:
         print(f"ok: {path} ({sc.name}: {sc.controller.kind} on {sc.plant.kind}, "
               f"T = {sc.period:g} s, {sc.n_samples} samples)")
     return 0
+
+
+def _robustness(args: argparse.Namespace) -> int:
+    from dtdc_twin import robustness, scenario
+
+    sc = scenario.load(args.scenario, args.overrides)
+    payloads = None if args.payloads is None else robustness.parse_payloads(args.payloads)
+    result = robustness.check(sc, str(args.scenario), payloads,
+                              robustness.parse_bounds(args.bounds))
+    print(json.dumps(result.as_dict(), indent=2) if args.json else result.table())
+    return 0 if result.passed else 1
 
 
 def _sweep(args: argparse.Namespace) -> int:

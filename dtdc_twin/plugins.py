@@ -108,7 +108,7 @@ def register(kind: str, plugin: ControllerPlugin) -> None:
     in this process (before any installed entry point of that name)."""
     if not isinstance(plugin, ControllerPlugin):
         raise PluginError(f"plug-in {kind!r}: expected a ControllerPlugin, got "
-                          f"{type(plugin).__name__}")
+                          f"{_what(plugin)}")
     _check_name(kind)
     _registered[kind] = plugin
 
@@ -140,11 +140,16 @@ def find(kind: str) -> ControllerPlugin | None:
     except Exception as exc:  # a broken installed package: say which, never a traceback
         raise PluginError(f"{where} cannot be loaded: {type(exc).__name__}: {exc}") from None
     if not isinstance(plugin, ControllerPlugin):
-        raise PluginError(f"{where} is a {type(plugin).__name__}, not a "
+        raise PluginError(f"{where} names {_what(plugin)}, not a "
                           "dtdc_twin.plugins.ControllerPlugin")
     _check_name(kind)
     _loaded[kind] = plugin
     return plugin
+
+
+def _what(obj: object) -> str:
+    return f"the class {obj.__qualname__}" if isinstance(obj, type) else \
+        f"a {type(obj).__name__}"
 
 
 def _entry_points() -> importlib.metadata.EntryPoints:
