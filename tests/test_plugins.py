@@ -9,7 +9,7 @@ import importlib.metadata
 import json
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 import pytest
@@ -51,8 +51,8 @@ class Proportional:
     """u = gain·(r − y) + cos-free integral-less P law on the first-order plant, batched:
     y, r (n, 1) → u (n, 1)."""
 
-    channels = {"e": ("x",)}
-    contexts: list[ControllerContext] = []
+    channels: ClassVar = {"e": ("x",)}
+    contexts: ClassVar[list[ControllerContext]] = []
 
     def __init__(self, context: ControllerContext) -> None:
         Proportional.contexts.append(context)
@@ -93,7 +93,7 @@ class ProportionalOneRun:
     """The same law written for one run (``batched = False``): y, r (1,) → u (1,)."""
 
     batched = False
-    channels = {"e": ("x",)}
+    channels: ClassVar = {"e": ("x",)}
 
     def __init__(self, context: ControllerContext) -> None:
         self.period = context.period
@@ -402,7 +402,7 @@ def test_check_run_compare_and_sweep_take_a_plugin(tmp_path: Path,
     rows = json.loads(capsys.readouterr().out)
     assert [r["scenario"] for r in rows] == ["p_law", "fig2_dt_tdc_T004"]
     assert main(["check", str(path), "--set", "controller.gain=0"]) == 2
-    assert capsys.readouterr().err == (f"dtdc-twin: error: --set controller.gain=0: "
+    assert capsys.readouterr().err == ("dtdc-twin: error: --set controller.gain=0: "
                                        "controller.gain: must be greater than 0\n")
     sc = scenario.load(path)
     serial = sweep(sc, {"controller.gain": [1.0, 4.0], "plant.x0": [0.0, 0.5]}, str(path))
