@@ -41,11 +41,15 @@ from dtdc_twin.plant import Vector
 from dtdc_twin.sensors import SampledSensors
 from dtdc_twin.simulation import Stepper
 
-#: Environment name → (its ``plant.kind``, the default scenario).
-DEFAULTS: dict[str, tuple[str, Path]] = {
-    "FirstOrder": ("first_order", SCENARIOS_DIR / "first_order" / "fig2_dt_tdc_T004.yaml"),
-    "TwoLink": ("two_link_arm", SCENARIOS_DIR / "two_link" / "fig3_dt_tdc_0kg.yaml"),
-    "Excavator": ("excavator", SCENARIOS_DIR / "excavator" / "levelling_dt_tdc_0kg.yaml"),
+#: Environment name → (its ``plant.kind``, the default scenario, the default half-range
+#: of the actions (None: the inputs' range)). The first-order plant saturates only at
+#: ±1e4, far beyond what its laws use (|u| < 3 in the paper's runs): its actions span ±10.
+DEFAULTS: dict[str, tuple[str, Path, float | None]] = {
+    "FirstOrder": ("first_order", SCENARIOS_DIR / "first_order" / "fig2_dt_tdc_T004.yaml",
+                   10.0),
+    "TwoLink": ("two_link_arm", SCENARIOS_DIR / "two_link" / "fig3_dt_tdc_0kg.yaml", None),
+    "Excavator": ("excavator", SCENARIOS_DIR / "excavator" / "levelling_dt_tdc_0kg.yaml",
+                  None),
 }
 
 
@@ -53,8 +57,8 @@ class TwinEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
     """One run of a scenario, sample k at t_k = k·T.
 
     Action: a (p,) float64 in [−1, 1], u = centre + half-range·a over the input range
-    (the arm's torques [N·m], the excavator's valve PWM; an unbounded input, as the
-    first-order plant's, maps [−1, 1] onto ±`action_scale`); beyond [−1, 1] it is clipped.
+    (the arm's torques [N·m], the excavator's valve PWM), or u = `action_scale`·a if given
+    (default for the first-order plant: 10, see `DEFAULTS`); beyond [−1, 1] it is clipped.
     A non-finite action ends the episode (terminated), the plant not advanced with it.
 
     Observation (dict of float64): ``measured``, the sensors after the scenario's noise and
@@ -72,9 +76,10 @@ class TwinEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (Gymnasium's interface)
 
     def __init__(self, machine: str, scenario: str | Path | ScenarioBase | None = None,
-                 overrides: tuple[str, ...] | list[str] = (), action_scale: float = 10.0,
+                 overrides: tuple[str, ...] | list[str] = (), action_scale: float | None = None,
                  render_mode: str | None = None) -> None:
-        name = next(k for k, (m, _) in DEFAULTS.items() if m == machine)
+        name = next(k for k, (m, _, _) in DEFAULTS.items() if m == machine)
+        scale = action_scale if action_scale is not None else DEFAULTS[name][2]
         if render_mode is not None:
             raise DtdcError(f"dtdc_twin/{name}-v0 renders nothing (render_mode None), got "
                             f"{render_mode!r}: record runs with `dtdc-twin run`")
@@ -88,15 +93,17 @@ class TwinEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         if sc.plant.kind != machine:
             raise DtdcError(f"dtdc_twin/{name}-v0 runs {machine} scenarios; {source} is a "
                             f"{sc.plant.kind} one")
-        if not action_scale > 0:
-            raise DtdcError(f"action_scale must be > 0, got {action_scale}")
+        if scale is not None and not 0 < scale < np.inf:
+            raise DtdcError(f"action_scale must be > 0 and finite, got {scale}")
         self.scenario, self.source = sc, source
         self.simulation = assemble(sc, source)
         plant = self.simulation.plant
-        bounded = np.isfinite(plant.u_min) & np.isfinite(plant.u_max)
-        low, high = np.where(bounded, plant.u_min, -1.0), np.where(bounded, plant.u_max, 1.0)
-        self._centre = np.where(bounded, (low + high) / 2, 0.0)
-        self._half = np.where(bounded, (high - low) / 2, action_scale)
+        if scale is not None or not np.all(np.isfinite([plant.u_min, plant.u_max])):
+            self._centre = np.zeros(len(plant.input_names))
+            self._half = np.full(len(plant.input_names), scale or 1.0)
+        else:
+            self._centre = (plant.u_min + plant.u_max) / 2
+            self._half = (plant.u_max - plant.u_min) / 2
         p = len(plant.input_names)
         self.action_space = spaces.Box(-1.0, 1.0, (p,), np.float64)
         finite = np.isfinite(plant.y_min) & np.isfinite(plant.y_max)
@@ -167,7 +174,7 @@ class TwinEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
 
 def register() -> None:
     """Register the environments (done at import; again is harmless)."""
-    for name, (machine, _) in DEFAULTS.items():
+    for name, (machine, _, _) in DEFAULTS.items():
         env_id = f"dtdc_twin/{name}-v0"
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point="dtdc_twin.gym:TwinEnv",

@@ -15,8 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from dtdc_twin.paths import REPO_ROOT
-
+REPO_ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = REPO_ROOT / "examples" / "sliding_mode"
 SCENARIO = EXAMPLE / "scenarios" / "steps_sliding_mode_0kg.yaml"
 

@@ -217,7 +217,8 @@ def test_the_factory_gets_what_a_controller_may_know_and_never_the_plant() -> No
     assert (context.input_names, context.sensor_names, context.tracked_names) == (
         ("u",), ("x",), ("x",))
     assert dict(context.units) == {"x": "1", "u": "1/s"}
-    assert context.u_min.tolist() == [-np.inf] and not context.u_min.flags.writeable
+    assert context.u_min.tolist() == [-1e4] and not context.u_min.flags.writeable
+    assert context.y_max.tolist() == [np.inf]
     assert context.options == Options(gain=4.0)
     assert simulation.controller_name == "p_law"
 
