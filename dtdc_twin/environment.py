@@ -103,14 +103,15 @@ class TrackingTask(control.Task):
     them as the machine does. A non-finite action (NaN or ±inf in any channel) ends the
     episode there: that step is the last, with discount 0; the plant is not advanced with
     it, so its observation and reward are those of the current sample (finite), as the
-    runner stops such a run as ``diverged``; the next step (or `reset`) starts afresh.
+    runner stops a run whose control is not finite (``failed``); the next step (or `reset`)
+    starts afresh.
 
     Reward after a step: −‖e(k)‖², e = tracked − desired from the truth (the runner's
     ``error``), in the tracked quantities' units squared, summed over channels. Observations
     never contain truth.
 
     Episode end: at k = N (the runner's last sample) with discount 1 (a time limit), or when
-    the runner would stop the run as ``diverged`` with discount 0.
+    the runner would stop the run (``diverged``, ``failed``) with discount 0.
     """
 
     def __init__(self, stepper: Stepper) -> None:

@@ -43,7 +43,7 @@ from dtdc_twin.simulation import Stepper
 
 #: Environment name → (its ``plant.kind``, the default scenario, the default half-range
 #: of the actions (None: the inputs' range)). The first-order plant saturates only at
-#: ±1e4, far beyond what its laws use (|u| < 3 in the paper's runs): its actions span ±10.
+#: ±1e4, far beyond what its laws use (|u| ≤ 1.3 in the paper's runs): its actions span ±10.
 DEFAULTS: dict[str, tuple[str, Path, float | None]] = {
     "FirstOrder": ("first_order", SCENARIOS_DIR / "first_order" / "fig2_dt_tdc_T004.yaml",
                    10.0),
