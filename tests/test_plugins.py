@@ -439,3 +439,30 @@ def test_an_installed_entry_point_is_loaded_by_name(monkeypatch: pytest.MonkeyPa
 
 
 P_LAW_PLUGIN = ControllerPlugin(Proportional, Options, ("first_order",))
+
+
+class ValvesClosed:
+    """All valves closed, u = 0 (n, 3): what the excavator does with no controller."""
+
+    def __init__(self, context: ControllerContext) -> None:
+        self.period, self.channels = context.period, {}
+        self.p = len(context.input_names)
+
+    def reset(self, n: int) -> None:
+        self.n = n
+
+    def step(self, y: np.ndarray, r: np.ndarray) -> np.ndarray:
+        return np.zeros((self.n, self.p))
+
+    diagnostics: ClassVar = {}
+
+
+def test_a_plugin_runs_the_excavator_with_its_analysis() -> None:
+    plugins.register("closed", ControllerPlugin(ValvesClosed, machines=("excavator",)))
+    try:
+        path = SCENARIOS_DIR / "excavator" / "hold_payload.yaml"
+        tr = simulate(scenario.load(path, ["controller={kind: closed}", "duration=1"]))
+    finally:
+        plugins.unregister("closed")
+    assert tr.status == "completed" and tr["control"].shape == (51, 3)
+    assert tr.metrics["peak_path_error"] < 1e-3  # [m]: closed valves hold the arm
