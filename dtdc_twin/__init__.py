@@ -28,6 +28,6 @@ def simulate(scenario: Scenario | str | Path, controller: Any = None, *,
         loaded = scenarios.load(scenario, list(overrides))
     else:
         source = "scenario"
-        loaded = scenarios.with_overrides(scenario, list(overrides), "--set") \
+        loaded = scenarios.with_overrides(scenario, list(overrides), source) \
             if overrides else scenario
     return assemble.simulate(loaded, source, poses=poses, controller=controller)

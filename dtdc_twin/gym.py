@@ -88,7 +88,7 @@ class TwinEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             sc = scenarios.load(source, list(overrides))
         else:
             source = "scenario"
-            sc = scenarios.with_overrides(scenario, list(overrides), "--set") \
+            sc = scenarios.with_overrides(scenario, list(overrides), source) \
                 if overrides else scenario
         if sc.plant.kind != machine:
             raise DtdcError(f"dtdc_twin/{name}-v0 runs {machine} scenarios; {source} is a "

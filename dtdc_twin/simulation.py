@@ -331,18 +331,16 @@ def _malformed(u: object, diagnostics: object, stepper: Stepper) -> str:
     sample."""
     sim = stepper.simulation
     shape = (sim.n, len(sim.plant.input_names))
-    try:
-        u_shape = np.shape(np.asarray(u, dtype=float))
-    except (TypeError, ValueError):
+    u_shape = _shape(u)
+    if u_shape is None:
         return f"returned a control that is not an array of numbers ({type(u).__name__})"
     if u_shape != shape:
         return f"returned a control of shape {u_shape}, expected (n, p) = {shape}"
     if not isinstance(diagnostics, Mapping):
         return f"has diagnostics that are not a mapping ({type(diagnostics).__name__})"
     for key, value in diagnostics.items():
-        try:
-            d_shape = np.shape(np.asarray(value, dtype=float))
-        except (TypeError, ValueError):
+        d_shape = _shape(value)
+        if d_shape is None:
             return f"returned a diagnostic {key!r} that is not an array of numbers"
         known = stepper.diagnostics.get(key)
         if len(d_shape) != 2 or d_shape[0] != sim.n or (
@@ -358,6 +356,16 @@ def run(simulation: Simulation, poses: bool = False) -> Trajectory:
         raise DtdcError(f"run takes a simulation of one run, got {simulation.n}: use "
                         "run_batch")
     return run_batch(simulation, poses)[0]
+
+
+def _shape(value: object) -> tuple[int, ...] | None:
+    """The shape of an array of numbers (float64 arrays without a copy), else None."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64:
+        return value.shape
+    try:
+        return np.shape(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        return None
 
 
 def _output(reference: LinearReference, states: Vector) -> Vector:
