@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,8 +38,10 @@ class Parts:
 
 @dataclass(frozen=True)
 class Judge:
-    """How runs end and are judged: ``diverged`` once any |e| > `max_abs_error` (or e or u is
-    not finite), ``converged`` if |e| ≤ `tolerance` over the last `final_window` [s]."""
+    """How runs end and are judged: ``diverged`` once any |e| > `max_abs_error` (or e is
+    not finite), ``failed`` once the controller raises or returns a control of the wrong
+    shape or not finite, ``converged`` if |e| ≤ `tolerance` over the last `final_window`
+    [s]."""
 
     max_abs_error: float
     tolerance: float
@@ -62,6 +64,11 @@ class Simulation:
       hold: control samples before t = 0 during which the controller holds the machine at
         rest (the reference input at the tracked quantities' initial values), not logged;
         0 for a start released at t = 0.
+      controller_name: names the controller in the status of a run it failed (default:
+        its class name).
+      single: i → the simulation of run i alone, or None. When the controller fails in a
+        batch (it raised, or returned the wrong shape), no run can be blamed, so
+        `run_batch` runs each stopped one again alone with it.
     """
 
     plant: Plant
@@ -73,6 +80,8 @@ class Simulation:
     judge: Judge
     analyse: Analysis | None = None
     hold: int = 0
+    controller_name: str = ""
+    single: Callable[[int], Simulation] | None = None
 
     def __post_init__(self) -> None:
         periods = {"plant": self.plant.period, "controller": self.controller.period,
@@ -108,8 +117,9 @@ class Stepper:
     At each t_k: `observe` samples the sensors and the truth, records them, and stops a
     simulation as ``diverged`` when its tracking error is beyond the bound or not finite;
     `record` logs u(k) (and the controller's diagnostics) and stops a simulation whose u is
-    not finite; `advance` holds u(k) over one period on the simulations still running. A
-    stopped simulation keeps its data and is not advanced any more; the others go on.
+    not finite as ``failed``; `advance` holds u(k) over one period on the simulations still
+    running. A stopped simulation keeps its data and is not advanced any more; the others
+    go on.
 
     Args:
       simulation: what to step.
@@ -121,9 +131,9 @@ class Stepper:
         self.poses = poses
 
     def reset(self) -> Vector:
-        """Everything back to the start (t = 0, or the hold's start, the simulation's
-        controller then holding the machine at rest up to t = 0); returns the first
-        measurement y(0), (n, ny)."""
+        """Everything back to the start: t = 0, or the start of the hold before it (then
+        `hold` steps the controller up to t = 0); returns the first measurement y(0) (with
+        a hold, the one at its start), (n, ny)."""
         sim, plant = self.simulation, self.simulation.plant
         n, size = sim.n, sim.n_samples + 1
         if sim.hold:
@@ -133,13 +143,14 @@ class Stepper:
         sim.sensors.reset()
         x_d0 = np.zeros((n, sim.reference.n_states))
         x_d0[:, : len(plant.tracked_names)] = plant.tracked()
+        self._rest = x_d0[:, : len(plant.tracked_names)].copy()
         self.desired = _output(sim.reference, sim.reference.simulate(sim.inputs, x_d0))
-        held = self._hold(x_d0[:, : len(plant.tracked_names)])
         self.k = 0
         self.active = np.ones(n, dtype=bool)
         self.last = np.full(n, sim.n_samples)
         self.reason = [""] * n
-        self._stop(~held, "the control was not finite during the start-up hold")
+        self.status = ["completed"] * n
+        self.shared_fault = np.zeros(n, dtype=bool)
         self.logs: dict[str, Vector] = {}
         self.diagnostics: dict[str, Vector] = {}
         self._size = size
@@ -148,22 +159,47 @@ class Stepper:
         self.wall_time = 0.0
         return self.observe()
 
-    def _hold(self, rest: Vector) -> NDArray[np.bool_]:
-        """The hold before t = 0: the simulation's controller (reset) steps on the sampled
-        sensors with the reference input r = `rest`, (n, m), the tracked quantities' initial
-        values. Returns which simulations held (a non-finite control stops one where it
-        is: it ends at its first logged sample)."""
+    def hold(self, controller: Controller, source: str = "the controller") -> Vector:
+        """The start-up hold (`Simulation.hold` samples up to t = 0), right after `reset`:
+        `controller` (reset) steps on the sampled sensors with the reference input at the
+        tracked quantities' initial values, which keeps the desired trajectory at rest;
+        nothing is logged. A simulation whose control is not finite stops where it is, as
+        ``failed`` at t = 0, the reason naming `source`. Returns y(0), (n, ny), logged as
+        the first sample.
+
+        Raises:
+          DtdcError: the controller returned a control or diagnostics of the wrong shape
+            (it raised: that exception).
+        """
         sim, plant = self.simulation, self.simulation.plant
         running = np.ones(sim.n, dtype=bool)
-        if not sim.hold:
-            return running
-        controller = sim.controller
-        controller.reset(sim.n)
-        for _ in range(sim.hold):
-            u = controller.step(sim.sensors.sample(plant.measure()), rest)
-            running &= np.all(np.isfinite(u), axis=1)
+        y = sim.sensors.sample(plant.measure())
+        for k in range(-sim.hold, 0):
+            u = controller.step(y, self._rest)
+            fault = _malformed(u, controller.diagnostics, self)
+            if fault:
+                raise DtdcError(f"{fault} during the start-up hold (sample {k})")
+            for i in np.flatnonzero(running & ~np.all(np.isfinite(u), axis=1)):
+                running[i] = False
+                self._stop(np.arange(sim.n) == i, f"{source} returned a non-finite control "
+                           f"during the start-up hold (sample {k}): u = {u[i].tolist()}",
+                           "failed")
             plant.advance(np.where(running[:, None], u, 0.0), running)
-        return running
+            y = sim.sensors.sample(plant.measure())
+        self.logs.clear()
+        self._pose_log = None
+        return self.observe()
+
+    def start(self) -> Vector:
+        """`reset`, then with a start-up hold the simulation's own controller (reset) holds
+        the machine up to t = 0: how the dm_env and Gymnasium episodes start. Returns
+        y(0), (n, ny)."""
+        y = self.reset()
+        sim = self.simulation
+        if sim.hold:
+            sim.controller.reset(sim.n)
+            y = self.hold(sim.controller)
+        return y
 
     @property
     def done(self) -> bool:
@@ -195,9 +231,10 @@ class Stepper:
                    f"= {sim.judge.max_abs_error:g} or is not finite")
         return y
 
-    def record(self, u: Vector, diagnostics: Mapping[str, Vector] | None = None) -> None:
+    def record(self, u: Vector, diagnostics: Mapping[str, Vector] | None = None,
+               source: str = "the agent") -> None:
         """Record u(k), (n, p), and the controller's diagnostics at t_k; a simulation whose
-        u is not finite stops there."""
+        u is not finite stops there as ``failed``, the reason naming `source`."""
         u = np.asarray(u, dtype=float)
         plant = self.simulation.plant
         if u.shape != (self.simulation.n, len(plant.input_names)):
@@ -207,7 +244,16 @@ class Stepper:
         self._log(self.logs, "control", u)
         for name, value in (diagnostics or {}).items():
             self._log(self.diagnostics, name, value)
-        self._stop(self.active & ~np.all(np.isfinite(u), axis=1), "the control is not finite")
+        bad = self.active & ~np.all(np.isfinite(u), axis=1)
+        for i in np.flatnonzero(bad):
+            self._stop(np.arange(self.simulation.n) == i, f"{source} returned a non-finite "
+                       f"control at sample {self.k}: u = {u[i].tolist()}", "failed")
+
+    def fail(self, reason: str) -> None:
+        """Stop every running simulation at t_k as ``failed``: the controller failed the
+        whole batch (it raised, or returned the wrong shape); u(k) is not recorded."""
+        self.shared_fault |= self.active
+        self._stop(self.active.copy(), reason, "failed")
 
     def advance(self) -> Vector:
         """Hold the recorded u(k) over [t_k, t_k+1) on the running simulations and observe
@@ -217,11 +263,12 @@ class Stepper:
         self.k += 1
         return self.observe()
 
-    def _stop(self, which: NDArray[np.bool_], reason: str) -> None:
+    def _stop(self, which: NDArray[np.bool_], reason: str, status: str = "diverged") -> None:
         for i in np.flatnonzero(which):
             self.active[i] = False
             self.last[i] = self.k
             self.reason[i] = reason
+            self.status[i] = status
 
     def _log(self, into: dict[str, Vector], name: str, value: Vector) -> None:
         log = into.get(name)
@@ -252,11 +299,13 @@ class Stepper:
             series["desired"] = Series(tracked, self.desired[i, rows])
             series["error"] = Series(tracked, series["tracked"].values - self.desired[i, rows])
             for name, values in self.diagnostics.items():
-                named = channels.get(name) or _state_names(tracked, values.shape[2])
+                named = channels.get(name) if isinstance(channels, Mapping) else None
+                if not isinstance(named, tuple | list) or len(named) != values.shape[2]:
+                    named = _state_names(tracked, values.shape[2])
                 series[f"controller/{name}"] = Series(tuple(named), values[i, rows])
             stopped = bool(self.reason[i])
             trajectory = Trajectory(
-                t=t[rows], series=series, status="diverged" if stopped else "completed",
+                t=t[rows], series=series, status=self.status[i],
                 diverged_at=float(t[self.last[i]]) if stopped else None,
                 wall_time=self.wall_time / sim.n, reason=self.reason[i],
                 body_poses=None if self._pose_log is None else self._pose_log[i, rows])
@@ -285,22 +334,79 @@ def final_error(trajectory: Trajectory, final_window: float) -> float:
 def run_batch(simulation: Simulation, poses: bool = False) -> list[Trajectory]:
     """Close the loop with the simulation's controller; one trajectory per simulation.
 
+    A controller that raises, returns a control or a diagnostic of the wrong shape, or a
+    control that is not finite stops the simulations concerned as ``failed``, the reason
+    naming the controller and the sample; what was logged before stays as it was. When
+    that is the whole batch's fault, the runs it stopped are run again alone
+    (`Simulation.single`), so that each run's status is its own.
+
     The controller's wall time is included in each trajectory's `wall_time` (the batch's
     loop time divided by n). `poses`: log the body poses (for 3D recordings).
     """
     controller = simulation.controller
+    name = f"controller {simulation.controller_name or type(controller).__name__!r}"
     stepper = Stepper(simulation, poses)
     start = time.perf_counter()
-    controller.reset(simulation.n)
     y = stepper.reset()
-    while True:
-        u = controller.step(y, stepper.reference_input)
-        stepper.record(u, controller.diagnostics)
+    try:
+        controller.reset(simulation.n)
+        running = True
+    except Exception as exc:  # the controller's bug: the run's status says so
+        stepper.fail(f"{name} raised {type(exc).__name__} in reset: {exc}")
+        running = False
+    if running and simulation.hold:
+        try:
+            y = stepper.hold(controller, name)
+        except Exception as exc:
+            stepper.fail(f"{name} {exc}" if isinstance(exc, DtdcError) else
+                         f"{name} raised {type(exc).__name__} during the start-up hold: {exc}")
+            running = False
+    while running:
+        try:
+            u = controller.step(y, stepper.reference_input)
+            diagnostics = controller.diagnostics
+        except Exception as exc:
+            stepper.fail(f"{name} raised {type(exc).__name__} at sample {stepper.k}: {exc}")
+            break
+        fault = _malformed(u, diagnostics, stepper)
+        if fault:
+            stepper.fail(f"{name} {fault} at sample {stepper.k}")
+            break
+        stepper.record(u, diagnostics, name)
         if stepper.done:
             break
         y = stepper.advance()
     stepper.wall_time = time.perf_counter() - start
-    return stepper.trajectories()
+    trajectories = stepper.trajectories()
+    if simulation.n > 1 and simulation.single is not None:
+        for i in np.flatnonzero(stepper.shared_fault):
+            trajectories[i] = run(simulation.single(int(i)), poses)
+    return trajectories
+
+
+def _malformed(u: object, diagnostics: object, stepper: Stepper) -> str:
+    """What is wrong with a controller's output at a sample ("" if nothing): u must be
+    (n, p) numbers, the diagnostics a mapping of (n, k) numbers, k the same at every
+    sample."""
+    sim = stepper.simulation
+    shape = (sim.n, len(sim.plant.input_names))
+    u_shape = _shape(u)
+    if u_shape is None:
+        return f"returned a control that is not an array of numbers ({type(u).__name__})"
+    if u_shape != shape:
+        return f"returned a control of shape {u_shape}, expected (n, p) = {shape}"
+    if not isinstance(diagnostics, Mapping):
+        return f"has diagnostics that are not a mapping ({type(diagnostics).__name__})"
+    for key, value in diagnostics.items():
+        d_shape = _shape(value)
+        if d_shape is None:
+            return f"returned a diagnostic {key!r} that is not an array of numbers"
+        known = stepper.diagnostics.get(key)
+        if len(d_shape) != 2 or d_shape[0] != sim.n or (
+                known is not None and d_shape[1] != known.shape[2]):
+            expected = f"({sim.n}, {known.shape[2]})" if known is not None else f"({sim.n}, k)"
+            return f"returned a diagnostic {key!r} of shape {d_shape}, expected {expected}"
+    return ""
 
 
 def run(simulation: Simulation, poses: bool = False) -> Trajectory:
@@ -309,6 +415,16 @@ def run(simulation: Simulation, poses: bool = False) -> Trajectory:
         raise DtdcError(f"run takes a simulation of one run, got {simulation.n}: use "
                         "run_batch")
     return run_batch(simulation, poses)[0]
+
+
+def _shape(value: object) -> tuple[int, ...] | None:
+    """The shape of an array of numbers (float64 arrays without a copy), else None."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64:
+        return value.shape
+    try:
+        return np.shape(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        return None
 
 
 def _output(reference: LinearReference, states: Vector) -> Vector:

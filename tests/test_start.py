@@ -73,3 +73,12 @@ def test_held_runs_in_a_batch_are_the_runs_alone() -> None:
     batch = simulate_batch(variants)
     for sc, tr in zip(variants, batch, strict=True):
         assert_same_run(tr, simulate(sc))
+
+
+def test_an_environment_episode_starts_after_the_hold() -> None:
+    """The dm_env episode begins at t = 0, after the scenario's controller held the arm."""
+    from dtdc_twin.environment import make_environment
+    sc = scenario.load(ARM, [HOLD])
+    first = make_environment(sc).reset().observation["measured"]
+    np.testing.assert_array_equal(first, simulate(sc)["measured"][0])
+    assert not np.array_equal(first, simulate(scenario.load(ARM))["measured"][0])

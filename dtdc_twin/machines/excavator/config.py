@@ -15,6 +15,7 @@ from dtdc_twin.config import (
     Strict,
     all_positive,
 )
+from dtdc_twin.plugin_config import ControllerKinds, PluginControllerConfig
 from dtdc_twin.signals import Signal
 
 
@@ -78,7 +79,8 @@ class JoystickConfig(Strict):
         return all_positive(v)
 
 
-ExcavatorController = Annotated[CylinderTDCConfig | ValvePIConfig, Field(discriminator="kind")]
+ExcavatorController = Annotated[CylinderTDCConfig | ValvePIConfig | PluginControllerConfig,
+                                ControllerKinds("excavator")]
 
 
 class ExcavatorScenario(ScenarioBase):
