@@ -96,9 +96,15 @@ class DiscreteTDC:
         rho = w[:, :nx] - f - self._delta
         u = self.model.solve(x, B, rho)
         self._x_prev = x.copy()
+        self._f, self._B = f, B
         self._drift_prev = f + rows_times(B, u)
         self._x_d = w[:, nx:]
         return u
+
+    def applied(self, u: Vector) -> None:
+        """The input the plant got at this sample, (n, p), where it is not the one `step`
+        returned (a layer below overrode it): the next δ estimate (eq 2) uses it."""
+        self._drift_prev = self._f + rows_times(self._B, u)
 
     @property
     def diagnostics(self) -> Mapping[str, Vector]:

@@ -27,6 +27,7 @@ from dtdc_twin.machines.excavator.controllers import (
     VelocityLoop,
     velocity_design_model,
 )
+from dtdc_twin.machines.excavator.crossing import DeadZoneCrossing
 from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
 from dtdc_twin.machines.excavator.joystick import JoystickLayer
 from dtdc_twin.machines.excavator.kinematics import ExcavatorGeometry
@@ -112,7 +113,15 @@ def _controller(scenario: ExcavatorScenario, config: CylinderTDCConfig | ValvePI
         gain = building.error_gain(
             config, velocity_design_model(characteristic, scenario.period), reference,
             False, CYLINDERS, source)
-        loop = CylinderTDC(characteristic, reference, gain)
+        crossing = None
+        if config.crossing is not None:
+            c = config.crossing
+            with building.keyed([source], {f"crossing.{k}": f"controller.crossing.{k}"
+                                           for k in ("rate", "margin", "motion_threshold",
+                                                     "servo_time_constant")}):
+                crossing = DeadZoneCrossing(characteristic, scenario.period, c.rate, c.margin,
+                                            c.motion_threshold, c.servo_time_constant)
+        loop = CylinderTDC(characteristic, reference, gain, crossing)
     else:
         kp = building.per_channel(config.kp, 3, "controller.kp", source)
         ki = building.per_channel(config.ki, 3, "controller.ki", source)

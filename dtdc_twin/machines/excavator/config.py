@@ -43,14 +43,27 @@ class ExcavatorPlantConfig(Strict):
     tip_force: TipForceConfig | None = None
 
 
+class CrossingConfig(Strict):
+    """A start from standstill through the dead zone (`crossing.DeadZoneCrossing`): the
+    command jumps to `margin` [-] inside the identified edge and ramps outward at `rate`
+    [1/s] until the cylinder moves faster than `motion_threshold` [m/s]; the spool is
+    predicted with a first-order servo model of `servo_time_constant` [s]."""
+
+    rate: PositiveFloat
+    margin: Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)] = 0.1
+    motion_threshold: PositiveFloat = 5e-4
+    servo_time_constant: PositiveFloat = 0.04
+
+
 class CylinderTDCConfig(ErrorFeedback):
     """The paper's eq (16) per cylinder, on the identified valve characteristic Γ
     (`characteristic`: its CSV table; default the shipped one), with the error feedback K
     on the cylinder velocity errors (K = 0: the paper's; `error_poles`: one pole per
-    cylinder)."""
+    cylinder) and, optionally, a dead-zone `crossing` (none: the paper's law)."""
 
     kind: Literal["dt_tdc"]
     characteristic: str | None = None
+    crossing: CrossingConfig | None = None
 
 
 class ValvePIConfig(Strict):

@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike
 from dtdc_twin.controllers.base import ControlAffineModel, Vector, saturate_with_antiwindup
 from dtdc_twin.controllers.dt_tdc import DiscreteTDC
 from dtdc_twin.machines.excavator.characteristic import ValveCharacteristic
+from dtdc_twin.machines.excavator.crossing import DeadZoneCrossing
 from dtdc_twin.machines.excavator.joystick import JoystickLayer
 from dtdc_twin.reference import LinearReference
 
@@ -81,38 +82,55 @@ class CylinderTDC:
     The error dynamics are e(k+1) = (a + K) e(k) + ε(k): B = I/T reaches every cylinder, so
     any K acts; K = 0 is the paper's.
 
+    With a `crossing` (`crossing.DeadZoneCrossing`, an extra beyond the paper), a start
+    from standstill through the dead zone ramps the command instead, and the DT-TDC's δ
+    estimate takes the spool the crossing predicts as the applied Γ(u).
+
     Args:
       characteristic: the identified Γ (the design model; never the truth).
       reference: first-order desired velocity dynamics per cylinder at the period T.
       gain: K, (3, 3), or None for 0.
+      crossing: the dead-zone crossing, or None (the paper's law).
     """
 
-    channels: Mapping[str, tuple[str, ...]] = MappingProxyType(
-        {"delta_hat": CYLINDERS, "w": CYLINDERS})
-
     def __init__(self, characteristic: ValveCharacteristic, reference: LinearReference,
-                 gain: ArrayLike | None = None) -> None:
+                 gain: ArrayLike | None = None,
+                 crossing: DeadZoneCrossing | None = None) -> None:
         self.characteristic = characteristic
         self.period = reference.period
         self.tdc = DiscreteTDC(velocity_design_model(characteristic, reference.period),
                                reference, gain)
+        self.crossing = crossing
+        names = ("delta_hat", "w", *(("crossing",) if crossing is not None else ()))
+        self.channels: Mapping[str, tuple[str, ...]] = MappingProxyType(
+            dict.fromkeys(names, CYLINDERS))
         self.reset(1)
 
     def reset(self, n: int) -> None:
         """Forget the past; n simulations from now on."""
         self.tdc.reset(n)
+        if self.crossing is not None:
+            self.crossing.reset(n)
         self._w = np.zeros((n, 3))
 
     def step(self, v: Vector, setpoint: Vector) -> Vector:
         """u(k), (n, 3), from the measured velocities v(k) and set points, (n, 3) [m/s]."""
         self._w = self.tdc.step(v, setpoint)
-        return self.characteristic.inverse(self._w)
+        u = self.characteristic.inverse(self._w)
+        if self.crossing is None:
+            return u
+        u, crossing, spool = self.crossing.step(v, setpoint, u)
+        if crossing.any():
+            self.tdc.applied(np.where(crossing, spool, self._w))
+        return u
 
     @property
     def diagnostics(self) -> Mapping[str, Vector]:
         """``delta_hat``: δ(k−1) [m/s²], T·δ the velocity Γ missed, (n, 3); ``w`` = Γ(u)
-        asked [m/s], (n, 3)."""
-        return {"delta_hat": self.tdc.diagnostics["delta_hat"], "w": self._w}
+        asked by the law [m/s], (n, 3); with a crossing, ``crossing`` (1 where a cylinder
+        is crossing its dead zone)."""
+        out = {"delta_hat": self.tdc.diagnostics["delta_hat"], "w": self._w}
+        return out if self.crossing is None else out | dict(self.crossing.diagnostics)
 
 
 class ValvePI:

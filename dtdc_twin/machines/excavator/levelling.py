@@ -26,9 +26,9 @@ from dtdc_twin.trajectory import Trajectory
 
 #: The levelling figures of merit, with their units.
 LEVELLING_UNITS = {
-    "stroke_height_error_peak": "mm", "stroke_height_error_rms": "mm",
-    "stroke_bucket_angle_drift": "deg", "plateau_speed_error": "%",
-    "reversal_speed_error": "mm/s", "reversal_speed_error_ratio": "%"}
+    "peak_stroke_height_error": "mm", "rms_stroke_height_error": "mm",
+    "peak_stroke_bucket_angle_drift": "deg", "peak_plateau_speed_error": "%",
+    "peak_reversal_speed_error": "mm/s", "peak_reversal_speed_error_ratio": "%"}
 
 
 def settling_samples(reference: LinearReference) -> int:
@@ -71,18 +71,18 @@ def levelling_metrics(trajectory: Trajectory, reference: LinearReference,
     if not stroke.any():
         return out
     height = 1e3 * path[stroke, 1]
-    out["stroke_height_error_peak"] = float(np.max(np.abs(height)))
-    out["stroke_height_error_rms"] = float(np.sqrt(np.mean(height**2)))
-    out["stroke_bucket_angle_drift"] = float(np.degrees(np.max(np.abs(path[stroke, 2]))))
+    out["peak_stroke_height_error"] = float(np.max(np.abs(height)))
+    out["rms_stroke_height_error"] = float(np.sqrt(np.mean(height**2)))
+    out["peak_stroke_bucket_angle_drift"] = float(np.degrees(np.max(np.abs(path[stroke, 2]))))
     commanded = float(np.max(np.hypot(command[:, 0], command[:, 1])))
     if commanded == 0.0:
         return out
     error = trajectory["error"]
     speed_error = np.hypot(error[:, 0], error[:, 1])
     if plateau.any():
-        out["plateau_speed_error"] = float(100.0 * np.max(speed_error[plateau]) / commanded)
+        out["peak_plateau_speed_error"] = float(100.0 * np.max(speed_error[plateau]) / commanded)
     if reversal.any():
         peak = float(np.max(speed_error[reversal]))
-        out["reversal_speed_error"] = 1e3 * peak
-        out["reversal_speed_error_ratio"] = 100.0 * peak / commanded
+        out["peak_reversal_speed_error"] = 1e3 * peak
+        out["peak_reversal_speed_error_ratio"] = 100.0 * peak / commanded
     return out
