@@ -28,6 +28,7 @@ from dtdc_twin.trajectory import Trajectory
 LEVELLING_UNITS = {
     "peak_stroke_height_error": "mm", "rms_stroke_height_error": "mm",
     "peak_stroke_bucket_angle_drift": "deg", "peak_plateau_speed_error": "%",
+    "rms_plateau_speed_error": "%",
     "peak_reversal_speed_error": "mm/s", "peak_reversal_speed_error_ratio": "%"}
 
 
@@ -81,6 +82,8 @@ def levelling_metrics(trajectory: Trajectory, reference: LinearReference,
     speed_error = np.hypot(error[:, 0], error[:, 1])
     if plateau.any():
         out["peak_plateau_speed_error"] = float(100.0 * np.max(speed_error[plateau]) / commanded)
+        out["rms_plateau_speed_error"] = float(
+            100.0 * np.sqrt(np.mean(speed_error[plateau] ** 2)) / commanded)
     if reversal.any():
         peak = float(np.max(speed_error[reversal]))
         out["peak_reversal_speed_error"] = 1e3 * peak

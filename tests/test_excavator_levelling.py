@@ -1,0 +1,164 @@
+"""The levelling pass beyond the paper: its metrics' windows and units, the dead-zone
+crossing (unit behaviour, batch rows, the paper's law untouched), and where the reversal's
+spike comes from."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtdc_twin import scenario
+from dtdc_twin.assemble import assemble, simulate, simulate_batch
+from dtdc_twin.errors import ScenarioError
+from dtdc_twin.machines.excavator import SPEC
+from dtdc_twin.machines.excavator.characteristic import SHIPPED, ValveCharacteristic
+from dtdc_twin.machines.excavator.controllers import CylinderTDC, JoystickCascade
+from dtdc_twin.machines.excavator.crossing import DeadZoneCrossing
+from dtdc_twin.machines.excavator.kinematics import ExcavatorGeometry
+from dtdc_twin.machines.excavator.levelling import LEVELLING_UNITS, windows
+from dtdc_twin.machines.excavator.model import build_model
+from dtdc_twin.machines.excavator.reversal import contributions, spike_breakdown
+from dtdc_twin.paths import SCENARIOS_DIR
+from dtdc_twin.reference import LinearReference
+from tests.controller_batch import assert_rows_independent
+
+EXCAVATOR = SCENARIOS_DIR / "excavator"
+PAPER = EXCAVATOR / "levelling_dt_tdc_0kg.yaml"
+T = 0.02
+
+
+def test_windows_of_the_levelling_command() -> None:
+    """Out at +40 mm/s, stop, back at −40 mm/s: two plateaus (from twice the settling on),
+    one reversal between them, the stroke from the first to the last non-zero command."""
+    t = np.arange(0.0, 9.0, T)
+    vx = np.interp(t, [0, 1, 1.5, 3.5, 4, 5, 5.5, 7.5, 8], [0, 0, .04, .04, 0, 0, -.04, -.04, 0])
+    command = np.stack([vx, 0 * t, 0 * t], axis=1)
+    stroke, plateau, reversal = windows(command, settle=10)
+    assert t[stroke][[0, -1]] == pytest.approx([1.02, 7.98])
+    assert t[plateau].min() == pytest.approx(1.5 + 0.4) and t[plateau].max() == pytest.approx(7.5)
+    assert t[reversal][[0, -1]] == pytest.approx([3.52, 5.88])
+    assert not (plateau & reversal).any()
+    assert not windows(np.zeros((50, 3)), 10)[0].any()
+
+
+def test_levelling_metrics_and_their_units() -> None:
+    tr = simulate(scenario.load(PAPER))
+    assert set(LEVELLING_UNITS) <= set(tr.metrics) and set(LEVELLING_UNITS) <= set(
+        SPEC.metric_units)
+    assert {LEVELLING_UNITS[k] for k in LEVELLING_UNITS} == {"mm", "deg", "%", "mm/s"}
+    m = tr.metrics
+    # the same path in other units: the peak height error over the stroke is the peak
+    # levelling error (metres, whole run), since the tip stands still outside the stroke
+    assert m["peak_stroke_height_error"] == pytest.approx(1e3 * m["peak_levelling_error"])
+    assert m["peak_stroke_bucket_angle_drift"] == pytest.approx(
+        np.degrees(m["peak_bucket_angle_drift"]))
+    assert 0 < m["rms_stroke_height_error"] < m["peak_stroke_height_error"]
+    assert m["peak_reversal_speed_error_ratio"] == pytest.approx(
+        100 * m["peak_reversal_speed_error"] / 40.0)
+    assert m["rms_plateau_speed_error"] < m["peak_plateau_speed_error"]
+    hold = simulate(scenario.load(EXCAVATOR / "hold_payload.yaml"))
+    assert not set(LEVELLING_UNITS) & set(hold.metrics)  # no stroke, no levelling figures
+
+
+def _crossing(**kwargs: float) -> DeadZoneCrossing:
+    return DeadZoneCrossing(ValveCharacteristic.load(SHIPPED), T, **{"rate": 1.0, **kwargs})
+
+
+def test_a_start_from_standstill_ramps_from_inside_the_edge_until_it_moves() -> None:
+    crossing = _crossing(margin=0.1)
+    low, high = ValveCharacteristic.load(SHIPPED).dead_zone()[0]
+    crossing.reset(1)
+    ask = np.array([[2e-3, 0.0, 0.0]])
+    still, law = np.zeros((1, 3)), np.zeros((1, 3))
+    commands = []
+    for _ in range(5):
+        u, active, _ = crossing.step(still, ask, law)
+        commands.append(u[0, 0])
+        assert active[0].tolist() == [True, False, False]
+    np.testing.assert_allclose(np.diff(commands), 1.0 * T)  # at the rate
+    assert commands[0] == pytest.approx(high - 0.1 + T)      # from inside the edge
+    u, active, _ = crossing.step(np.array([[1e-3, 0.0, 0.0]]), ask, law)  # it moves
+    assert not active.any() and u[0, 0] == 0.0                             # the law's again
+    u, active, _ = crossing.step(still, -ask, law)  # asked the other way, from +: a start
+    assert active[0, 0] and u[0, 0] == pytest.approx(low + 0.1 - T)
+
+
+def test_no_crossing_while_moving_or_beyond_the_edge_and_the_law_wins_further_out() -> None:
+    crossing = _crossing()
+    crossing.reset(2)
+    ask = np.array([[2e-3, -2e-3, 0.0], [2e-3, 0.0, 0.0]])
+    moving = np.array([[3e-3, -3e-3, 0.0], [0.0, 0.0, 0.0]])
+    far = np.array([[0.9, -0.9, 0.0], [0.95, 0.0, 0.0]])
+    u, active, _ = crossing.step(moving, ask, far)
+    assert active.tolist() == [[False, False, False], [True, False, False]]
+    assert u[1, 0] == 0.95  # the law asks further out than the ramp: it is followed
+
+
+def test_bad_crossing_parameters_are_one_line_errors() -> None:
+    with pytest.raises(ScenarioError, match=r"controller\.crossing\.rate: must be greater "
+                       r"than 0"):
+        scenario.load(PAPER, ["controller.crossing={rate: 0}"])
+    with pytest.raises(ScenarioError, match=r"^--set controller\.crossing=\{rate: 1, margin: "
+                       r"0\.5\}: controller\.crossing\.margin: must be in \[0, the narrowest"):
+        assemble(scenario.load(PAPER, ["controller.crossing={rate: 1, margin: 0.5}"]),
+                 str(PAPER))
+
+
+def test_crossing_rows_are_independent() -> None:
+    characteristic = ValveCharacteristic.load(SHIPPED)
+    reference = LinearReference.first_order([0.04] * 3, T, "exact")
+    loop = CylinderTDC(characteristic, reference,
+                       crossing=DeadZoneCrossing(characteristic, T, rate=1.0))
+    rng = np.random.default_rng(4)
+    v = np.cumsum(rng.normal(scale=1e-3, size=(40, 6, 3)), axis=0)
+    v[:, :, 1] *= rng.random((40, 6)) > 0.5  # standing now and then
+    sp = rng.normal(scale=3e-3, size=(40, 6, 3))
+    sp[10:, 3] = np.nan
+    u = assert_rows_independent(loop, v, sp)
+    assert np.all(np.isfinite(u[:, [0, 1, 2, 4, 5]]))
+
+
+def test_without_a_crossing_the_law_is_the_papers() -> None:
+    """`crossing: null` is the default: the loop is the paper's CylinderTDC alone."""
+    sim = assemble(scenario.load(PAPER))
+    assert isinstance(sim.controller, JoystickCascade)
+    loop = sim.controller.loop
+    assert isinstance(loop, CylinderTDC) and loop.crossing is None
+    assert "controller/crossing" not in simulate(scenario.load(PAPER, ["duration=1"])).series
+
+
+def test_the_reversal_spike_breaks_down_into_the_cylinders_parts() -> None:
+    """The parts add up to the error (up to what the joystick layer's set points miss),
+    and the paper's law leaves the boom standing while asked to move."""
+    sc = scenario.load(PAPER)
+    tr = simulate(sc)
+    geometry = ExcavatorGeometry.from_model(build_model())
+    reference = assemble(sc).reference
+    parts = contributions(tr, geometry, reference)
+    stroke = windows(tr["input"], 10)[0]
+    residual = (tr["error"][:, :2] - parts.sum(axis=2))[stroke]
+    assert np.abs(residual).max() < 0.1 * np.abs(tr["error"][stroke, :2]).max()
+    breakdown = spike_breakdown(tr, geometry, reference)
+    assert breakdown["error"] == pytest.approx(tr.metrics["peak_reversal_speed_error"])
+    assert abs(breakdown["rest"]) < 0.2 * breakdown["error"]
+    assert breakdown["boom_standing"] > 0.1
+
+
+@pytest.fixture(scope="module")
+def levelling() -> dict[str, list[dict[str, float]]]:
+    """The paper's law and the crossing, empty and with 0.2 kg: their metrics."""
+    out = {}
+    for label, overrides in (("paper", []), ("crossing", ["controller.crossing={rate: 1.0}"])):
+        scs = [scenario.load(EXCAVATOR / f"levelling_dt_tdc_{p}.yaml", overrides)
+               for p in ("0kg", "payload")]
+        out[label] = [dict(tr.metrics) for tr in simulate_batch(scs)]
+    return out
+
+
+def test_the_crossing_lowers_the_reversal_spike_and_the_height_error(
+        levelling: dict[str, list[dict[str, float]]]) -> None:
+    for paper, crossing in zip(levelling["paper"], levelling["crossing"], strict=True):
+        assert crossing["peak_reversal_speed_error_ratio"] < 0.85 * paper[
+            "peak_reversal_speed_error_ratio"]
+        assert crossing["peak_stroke_height_error"] < 0.85 * paper["peak_stroke_height_error"]
+        assert crossing["rms_plateau_speed_error"] < 1.2 * paper["rms_plateau_speed_error"]
