@@ -3,7 +3,7 @@ to simulate scenarios (`simulate`, `simulate_batch`)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -15,6 +15,7 @@ from dtdc_twin.machines.spec import MachineSpec
 from dtdc_twin.sensors import SampledSensors
 from dtdc_twin.simulation import Judge, Simulation, run_batch
 from dtdc_twin.trajectory import Trajectory
+from dtdc_twin.units import UnitError, to_si
 
 #: Scenario keys that may differ between the simulations of a batch, whatever the machine:
 #: names, the sensor noise and its seed, the reference inputs, the declared uncertainty.
@@ -73,6 +74,7 @@ def assemble(scenarios: ScenarioBase | Sequence[ScenarioBase],
 def _assemble(batch: list[ScenarioBase], sources: list[str]) -> Simulation:
     first, spec = batch[0], spec_of(batch[0])
     parts = spec.build(batch, sources)
+    _check_units(spec, parts.plant)
     tracked = parts.plant.tracked_names
     for scenario, source in zip(batch, sources, strict=True):
         if set(tracked) != set(scenario.inputs):
@@ -83,10 +85,55 @@ def _assemble(batch: list[ScenarioBase], sources: list[str]) -> Simulation:
                        for s in batch])
     sensors = SampledSensors([s.sensors.noise_std for s in batch],
                              [s.sensors.quantization for s in batch], [s.seed for s in batch])
-    metrics = first.metrics
     return Simulation(parts.plant, parts.controller, parts.reference, inputs, first.period,
-                      sensors, Judge(metrics.max_abs_error, metrics.tolerance,
-                                     metrics.final_window), spec.analyse)
+                      sensors, judge(first, spec, sources[0]), spec.analyse, spec.units)
+
+
+def judge(scenario: ScenarioBase, spec: MachineSpec, source: str) -> Judge:
+    """The scenario's stop rule and convergence test, one bound per tracked channel in its
+    unit (`MetricsConfig`: a number for every channel, or a mapping naming each)."""
+    metrics = scenario.metrics
+    bounds = {key: error_bound(getattr(metrics, key), spec.units.tracked, f"metrics.{key}",
+                               source)
+              for key in ("max_abs_error", "tolerance")}
+    return Judge(bounds["max_abs_error"], bounds["tolerance"], metrics.final_window)
+
+
+def error_bound(bound: float | Mapping[str, float | str], units: Mapping[str, str],
+                key: str, source: str) -> np.ndarray:
+    """An `ErrorBound` as one positive number per tracked channel, each in its unit."""
+    if not isinstance(bound, Mapping):
+        return np.full(len(units), float(bound))
+    if set(bound) != set(units):
+        raise ScenarioError(source, key, "must name every tracked channel, each with its "
+                            "bound (allowed: " + ", ".join(f"{c} [{u}]" for c, u in
+                                                           units.items()) + ")")
+    out = []
+    for channel, unit in units.items():
+        try:
+            value = float(to_si(bound[channel], unit))
+        except UnitError as exc:
+            raise ScenarioError(source, f"{key}.{channel}", str(exc)) from None
+        if not (value > 0 and np.isfinite(value)):
+            raise ScenarioError(source, f"{key}.{channel}", f"must be positive, got {value:g}")
+        out.append(value)
+    return np.array(out)
+
+
+def _check_units(spec: MachineSpec, plant: Any) -> None:
+    """The spec gives a unit for every channel of the plant, under the plant's names."""
+    units = spec.units
+    pairs = [("inputs", plant.input_names, tuple(units.inputs)),
+             ("sensors", plant.sensor_names, tuple(units.sensors)),
+             ("tracked", plant.tracked_names, tuple(units.tracked)),
+             ("truth groups", tuple(plant.truth_groups), tuple(units.truth))]
+    pairs += [(f"truth/{group}", channels, units.truth[group])
+              for group, channels in plant.truth_groups.items() if group in units.truth]
+    for what, names, declared in pairs:
+        if len(names) != len(declared) or (what in ("inputs", "sensors", "tracked",
+                                                    "truth groups") and names != declared):
+            raise DtdcError(f"{spec.kind}: the units of its {what} ({', '.join(declared)}) "
+                            f"do not match the plant's channels ({', '.join(names)})")
 
 
 def simulate(scenario: ScenarioBase, source: str = "scenario",

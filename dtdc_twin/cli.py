@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
@@ -102,7 +101,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--record", action="store_true", help="also write DIR/runs/<key>.rrd")
     p.add_argument("--csv", type=Path, help="write the result table as CSV")
     p.add_argument("--png", type=Path, help="plot --metric against the first numeric key")
-    p.add_argument("--metric", default="peak_error_after", help="metric to plot and summarize")
+    p.add_argument("--metric", help="figure to plot and summarize, e.g. peak_error_after_x "
+                   "(default: the machine's first headline figure)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(command=_sweep)
     return parser
@@ -127,11 +127,12 @@ def _run(args: argparse.Namespace) -> int:
     simulation = assemble(sc, source)
     recorded = out is not None or args.spawn
     trajectory = run(simulation, poses=recorded)
-    summary = summarize(trajectory, sc.metrics)
-    views = spec_of(sc).views
+    spec = spec_of(sc)
+    summary = summarize(trajectory, sc.metrics, spec)
+    views = spec.views
     if recorded:
         content = recording.RecordingContent(
-            sc.name, scenario.dump(sc), summary.as_dict(), views=views,
+            sc.name, scenario.dump(sc), summary.as_dict(), units=summary.units, views=views,
             model=simulation.plant.model)
         recording.write(trajectory, content, out, spawn=args.spawn)
     if args.png is not None:
@@ -139,10 +140,11 @@ def _run(args: argparse.Namespace) -> int:
         plot_runs([(sc.name, trajectory)], args.png, views)
     if args.json:
         print(json.dumps({"scenario": sc.name, **summary.as_dict(),
+                          "units": dict(summary.units),
                           "recording": str(out) if out else None}, indent=2))
     else:
-        print(_table([summary.as_dict()], title=f"{sc.name}: {sc.controller.kind} on "
-                     f"{sc.plant.kind}, T = {sc.period:g} s", transpose=True))
+        print(_summary_table(summary, title=f"{sc.name}: {sc.controller.kind} on "
+                             f"{sc.plant.kind}, T = {sc.period:g} s"))
         if out is not None:
             print(f"recording: {out}")
     return 0
@@ -161,16 +163,20 @@ def _compare(args: argparse.Namespace) -> int:
         assemble(sc, source)
     trajectories = simulate_batch(loaded, sources)
     runs = [(sc.name, tr, sc) for sc, tr in zip(loaded, trajectories, strict=True)]
-    rows = [{"scenario": name, **summarize(tr, sc.metrics).as_dict()} for name, tr, sc in runs]
+    summaries = [summarize(tr, sc.metrics, spec_of(sc)) for _, tr, sc in runs]
     if args.png is not None:
         from dtdc_twin.plots import plot_runs
         plot_runs([(name, tr) for name, tr, _ in runs], args.png, spec_of(loaded[0]).views)
     if args.json:
-        print(json.dumps(rows, indent=2))
+        print(json.dumps([{"scenario": sc.name, **s.as_dict(), "units": dict(s.units)}
+                          for sc, s in zip(loaded, summaries, strict=True)], indent=2))
     else:
-        columns = ["scenario", "status", "peak_error", "peak_error_after", "rms_error_after",
-                   "final_error", "control_peak", *_extra_columns(rows)]
-        print(_table([{c: r.get(c, "") for c in columns} for r in rows], title="comparison"))
+        units = {k: u for s in summaries for k, u in s.units.items()}
+        columns = ["scenario", "status", *_headline_columns([spec_of(sc) for sc in loaded])]
+        rows = [{"scenario": sc.name, **s.as_dict()} for sc, s in zip(loaded, summaries,
+                                                                     strict=True)]
+        print(_table([{c: r.get(c, "") for c in columns} for r in rows], title="comparison",
+                     units=units))
     return 0
 
 
@@ -238,7 +244,8 @@ def _sweep(args: argparse.Namespace) -> int:
     from dtdc_twin import scenario
     from dtdc_twin.assemble import spec_of
     from dtdc_twin.errors import ScenarioError
-    from dtdc_twin.sweep import RESULTS, parse_grid, parse_uncertain, sweep, write_csv
+    from dtdc_twin.metrics import figure_units
+    from dtdc_twin.sweep import RESULTS, parse_grid, parse_uncertain, sweep, units_of, write_csv
 
     source = str(args.scenario)
     sc = scenario.load(args.scenario, args.overrides)
@@ -246,8 +253,10 @@ def _sweep(args: argparse.Namespace) -> int:
     if not grid and not args.samples:
         raise ScenarioError("sweep", "", "nothing to sweep: give --grid KEY=V1,V2,... "
                             "and/or --samples N")
+    spec = spec_of(sc)
+    args.metric = args.metric or spec.headline[0]
     _check_sweep_outputs(args)
-    _check_metric_name(args.metric, spec_of(sc).metric_units)
+    _check_metric_name(args.metric, figure_units(spec))
     jobs = os.cpu_count() or 1 if args.jobs is None else args.jobs
     try:
         rows = sweep(sc, grid, source, samples=args.samples, seed=args.seed,
@@ -258,30 +267,29 @@ def _sweep(args: argparse.Namespace) -> int:
         kept = f"; the finished runs are in {args.out / RESULTS}" if args.out else ""
         print(f"dtdc-twin: interrupted{kept}", file=sys.stderr)
         return 130
+    units = units_of(sc, rows)
     if args.csv is not None:
-        write_csv(rows, args.csv)
+        write_csv(rows, args.csv, units=units)
     title = f"{sc.name}: {args.metric}"
     for path in (args.png, args.out / f"{args.metric}.png" if args.out else None):
         if path is not None:
-            _sweep_plot(rows, grid, args.metric, path, title)
+            _sweep_plot(rows, grid, args.metric, path, title, units)
     if args.json:
-        print(json.dumps(rows, indent=2))
+        print(json.dumps({"units": units, "rows": rows}, indent=2))
     else:
         print(_sweep_table(rows, grid, args.metric, f"{sc.name}: sweep of "
-                           f"{', '.join(grid) or 'its uncertainty'}"))
+                           f"{', '.join(grid) or 'its uncertainty'}", spec, units))
     return 0
 
 
-def _check_metric_name(metric: str, machine_metrics: Iterable[str]) -> None:
-    """`metric` is a summary metric of every run or one the machine adds: checked up
-    front."""
+def _check_metric_name(metric: str, figures: Iterable[str]) -> None:
+    """`metric` is a figure of this machine's runs (`dtdc_twin.metrics.figure_units`):
+    checked up front."""
     from dtdc_twin.errors import ScenarioError
-    from dtdc_twin.metrics import Summary
 
-    allowed = [f.name for f in dataclasses.fields(Summary) if f.type in ("float", float)]
-    allowed += list(machine_metrics)
+    allowed = list(figures)
     if metric not in allowed:
-        raise ScenarioError("--metric", metric, f"not a metric of these runs (allowed: "
+        raise ScenarioError("--metric", metric, f"not a figure of these runs (allowed: "
                             f"{', '.join(allowed)})")
 
 
@@ -303,7 +311,7 @@ def _check_sweep_outputs(args: argparse.Namespace) -> None:
 
 
 def _sweep_plot(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metric: str,
-                path: Path, title: str) -> None:
+                path: Path, title: str, units: dict[str, str]) -> None:
     """A heat map of `metric` over two numeric grid keys, else lines of it against the first
     numeric key, one per value of the next key; the mean over the runs at each point."""
     from dtdc_twin.plots import plot_heatmap, plot_sweep
@@ -321,31 +329,30 @@ def _sweep_plot(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metr
     if len(points) < len(rows):
         title += " (mean over the runs at each point)"
     if heat_map:
-        plot_heatmap(points, keys[0], keys[1], metric, path, title)
+        plot_heatmap(points, keys[0], keys[1], metric, path, title, units)
     else:
-        plot_sweep(points, keys[0], metric, group, path, title)
+        plot_sweep(points, keys[0], metric, group, path, title, units)
 
 
 def _sweep_table(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metric: str,
-                 title: str) -> str:
-    """One line per run, or per grid point (mean and max of `metric`) with samples."""
+                 title: str, spec: Any, units: dict[str, str]) -> str:
+    """One line per run (the grid values, the status, the machine's headline figures and
+    `metric`), or per grid point (mean and max of `metric`) with samples."""
     from dtdc_twin.sweep import aggregate
 
     if "sample" not in rows[0]:
-        columns = [*grid, "status", "peak_error", "peak_error_after", "rms_error",
-                   "final_error", "control_peak", *_extra_columns(rows)]
-        return _table([{c: r.get(c, "") for c in columns} for r in rows], title=title)
+        columns = [*grid, "status", *dict.fromkeys([*_headline_columns([spec]), metric])]
+        return _table([{c: r.get(c, "") for c in columns} for r in rows], title=title,
+                      units=units)
     return _table(aggregate(rows, list(grid), metric),
-                  title=f"{title}: {metric} over the samples of each point")
+                  title=f"{title}: {metric} over the samples of each point",
+                  units=units | {f"{metric}_max": units.get(metric, "")})
 
 
-def _extra_columns(rows: Sequence[dict[str, Any]]) -> list[str]:
-    """The plant-specific metrics present in any row (those not in every `Summary`)."""
-    from dtdc_twin.metrics import Summary
-
-    common = set(Summary.__dataclass_fields__)
-    return list(dict.fromkeys(k for r in rows for k in r if k.startswith(("peak_", "rms_"))
-                              and k not in common))
+def _headline_columns(specs: Sequence[Any]) -> list[str]:
+    """The machines' headline figures, then their own metrics, each once."""
+    return list(dict.fromkeys([*(h for s in specs for h in s.headline),
+                               *(m for s in specs for m in s.metric_units)]))
 
 
 def _progress(rows: Iterator[dict[str, Any]], total: int) -> Iterator[dict[str, Any]]:
@@ -362,17 +369,30 @@ def _progress(rows: Iterator[dict[str, Any]], total: int) -> Iterator[dict[str, 
             yield row
 
 
-def _table(rows: Sequence[dict[str, Any]], title: str, transpose: bool = False) -> str:
-    def fmt(v: Any) -> str:
-        return f"{v:.4g}" if isinstance(v, float) else str(v)
-    if transpose:
-        width = max(len(k) for k in rows[0])
-        body = [f"  {k.replace('_', ' '):<{width}}  {fmt(v)}" for k, v in rows[0].items()]
-        return "\n".join([title, *body])
+def _fmt(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _summary_table(summary: Any, title: str) -> str:
+    """A run's summary: one line per figure, its name (as `sweep --metric` takes it), value
+    and unit."""
+    rows = [("status", summary.status, ""),
+            *((k, _fmt(v), summary.units[k]) for k, v in summary.values.items())]
+    name_width = max(len(k) for k, _, _ in rows)
+    value_width = max(len(v) for _, v, _ in rows)
+    body = [f"  {k:<{name_width}}  {v:<{value_width}}  {u}".rstrip() for k, v, u in rows]
+    return "\n".join([title, f"  {'figure':<{name_width}}  {'value':<{value_width}}  unit",
+                      *body])
+
+
+def _table(rows: Sequence[dict[str, Any]], title: str,
+           units: dict[str, str] | None = None) -> str:
+    """Rows as columns; a column's header is its name and ``[unit]`` where it has one."""
     keys = list(rows[0])
-    cells = [[fmt(r[k]) for k in keys] for r in rows]
-    widths = [max(len(k), *(len(c[i]) for c in cells)) for i, k in enumerate(keys)]
-    line = "  ".join(k.ljust(w) for k, w in zip(keys, widths, strict=True))
+    headers = [f"{k} [{units[k]}]" if units and units.get(k) else k for k in keys]
+    cells = [[_fmt(r[k]) for k in keys] for r in rows]
+    widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(headers)]
+    line = "  ".join(k.ljust(w) for k, w in zip(headers, widths, strict=True))
     body = ["  ".join(c.ljust(w) for c, w in zip(cell, widths, strict=True)) for cell in cells]
     return "\n".join([title, line, "-" * len(line), *body])
 

@@ -20,7 +20,7 @@ import numpy as np
 from dm_control.rl import control
 from dm_env import specs
 
-from dtdc_twin.assemble import assemble
+from dtdc_twin.assemble import assemble, spec_of
 from dtdc_twin.config import ScenarioBase
 from dtdc_twin.errors import DtdcError
 from dtdc_twin.plant import Vector
@@ -40,7 +40,9 @@ def make_environment(scenario: ScenarioBase, source: str = "scenario",
     if sim.n != 1:
         raise DtdcError(f"an environment runs one simulation, got a batch of {sim.n}")
     stepper = Stepper(sim)
-    return control.Environment(StepperPhysics(stepper), TrackingTask(stepper))
+    scales = spec_of(scenario).error_scales
+    return control.Environment(StepperPhysics(stepper), TrackingTask(
+        stepper, np.array([scales[c] for c in sim.plant.tracked_names])))
 
 
 class StepperPhysics(control.Physics):
@@ -102,16 +104,20 @@ class TrackingTask(control.Task):
     does. A non-finite action ends the episode with discount 0 (the plant is not advanced
     with it), as the runner stops such a run as ``diverged``.
 
-    Reward after a step: −‖e(k)‖², e = tracked − desired from the truth (the runner's
-    ``error``), in the tracked quantities' units squared, summed over channels. Observations
-    never contain truth.
+    Reward after a step, dimensionless: −Σ_i (e_i(k)/s_i)², e = tracked − desired from the
+    truth (the runner's ``error``), each channel's error divided by its scale s_i, the size
+    of an error that matters in that channel's unit (`MachineSpec.error_scales`: 0.01 for
+    the first-order x; 0.01 rad per joint of the arm; 5 mm/s for the excavator's V_x and
+    V_z, 0.05 rad/s for its Ω). Observations never contain truth.
 
     Episode end: at k = N (the runner's last sample) with discount 1 (a time limit), or when
     the runner would stop the run as ``diverged`` with discount 0.
     """
 
-    def __init__(self, stepper: Stepper) -> None:
+    def __init__(self, stepper: Stepper, scales: Vector) -> None:
+        """`scales`: s_i of the reward, one per tracked channel, in its unit."""
         self.stepper = stepper
+        self.scales = np.asarray(scales, dtype=float)
         self._y = np.zeros(len(stepper.simulation.plant.sensor_names))
 
     def initialize_episode(self, physics: control.Physics) -> None:
@@ -144,7 +150,7 @@ class TrackingTask(control.Task):
                            time=np.array(s.k * s.simulation.period))
 
     def get_reward(self, physics: control.Physics) -> float:
-        e = self.stepper.error[0]
+        e = self.stepper.error[0] / self.scales
         return -float(e @ e)
 
     def get_termination(self, physics: control.Physics) -> float | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -16,47 +17,63 @@ from matplotlib.colors import LogNorm
 from dtdc_twin.machines.excavator.characteristic import ValveCharacteristic
 from dtdc_twin.machines.spec import DEFAULT_VIEWS
 from dtdc_twin.output import atomic_path
-from dtdc_twin.trajectory import Trajectory
+from dtdc_twin.trajectory import Series, Trajectory
+from dtdc_twin.views import View, panels
 
 
-#: Panels of a run figure: title → series drawn in it (those that exist).
 def plot_runs(runs: Sequence[tuple[str, Trajectory]], path: str | Path,
-              panels: Sequence[tuple[str, Sequence[str]]] = DEFAULT_VIEWS) -> None:
-    """One column per run, one row per panel, shared time axis."""
-    rows = [(title, names) for title, names in panels
-            if any(n in tr.series for _, tr in runs for n in names)]
-    fig, axes = plt.subplots(len(rows), len(runs), figsize=(5.0 * len(runs), 2.2 * len(rows)),
+              views: Sequence[View] = DEFAULT_VIEWS) -> None:
+    """One column per run, one row per panel (`dtdc_twin.views.panels` of the views drawn
+    in figures: one unit per axis, said in its label), shared time axis; the legend of each
+    row beside its last panel, off the data."""
+    merged: dict[str, Series] = {}
+    for _, tr in runs:
+        for name, series in tr.series.items():
+            merged.setdefault(name, series)
+    rows = panels([v for v in views if v.figure], merged)
+    fig, axes = plt.subplots(len(rows), len(runs), figsize=(5.0 * len(runs) + 2.2,
+                                                            2.2 * len(rows)),
                              sharex="col", squeeze=False)
     for col, (label, tr) in enumerate(runs):
         axes[0, col].set_title(f"{label}\n({tr.status_text})", fontsize=10)
-        for row, (title, names) in enumerate(rows):
+        for row, panel in enumerate(rows):
             ax = axes[row, col]
-            for name in names:
+            for name, channels in panel.channels.items():
                 if name not in tr.series:
                     continue
                 series = tr.series[name]
                 style = "--" if name == "desired" else "-"
-                step = name == "control"
-                for i, channel in enumerate(series.channels):
+                for i in channels:
                     kwargs: dict[str, Any] = {"lw": 1.2, "ls": style,
-                                              "label": f"{name.split('/')[-1]} {channel}"}
-                    if step:
-                        ax.step(tr.t, series.values[:, i], where="post", **kwargs)
+                                              "label": f"{name.split('/')[-1]} "
+                                              f"{series.channels[i]}"}
+                    values = series.values[:, i] * panel.scale
+                    if name == "control":
+                        ax.step(tr.t, values, where="post", **kwargs)
                     else:
-                        ax.plot(tr.t, series.values[:, i], **kwargs)
-            ax.set_ylabel(title, fontsize=9)
+                        ax.plot(tr.t, values, **kwargs)
+            ax.set_ylabel(_wrap(panel.label), fontsize=8)
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=7, loc="best")
+            if col == len(runs) - 1 and ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                          borderaxespad=0.0)
         axes[-1, col].set_xlabel("t [s]")
     fig.tight_layout()
     _save(fig, path)
 
 
+def _wrap(text: str, width: int = 28) -> str:
+    """An axis label on lines of at most about `width` characters."""
+    return "\n".join(textwrap.wrap(text, width)) or text
+
+
 def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
-               group_key: str | None, path: str | Path, title: str) -> None:
+               group_key: str | None, path: str | Path, title: str,
+               units: Mapping[str, str | None] | None = None) -> None:
     """`metric` against the numeric `x_key`, one line per value of `group_key`; runs that
-    diverged are drawn as crosses on the top edge."""
-    fig, ax = plt.subplots(figsize=(6.5, 4.0))
+    diverged are drawn as crosses on the top edge. `units`: key or metric → its unit, for
+    the axis labels and the legend; the legend is beside the axes."""
+    fig, ax = plt.subplots(figsize=(8.5, 4.0))
     groups: dict[Any, list[Mapping[str, Any]]] = {}
     for row in rows:
         groups.setdefault(row.get(group_key) if group_key else None, []).append(row)
@@ -69,7 +86,8 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
         members = sorted(members, key=lambda r: float(r[x_key]))
         ok = [r for r in members if not str(r["status"]).startswith(("diverged", "error"))]
         bad = [r for r in members if r not in ok]
-        label = f"{group_key} = {group}" if group_key else metric
+        label = f"{group_key} = {group}{_unit(units, group_key, ' ')}" if group_key \
+            else metric
         color = colors[index % len(colors)]
         if ok:
             ax.plot([float(r[x_key]) for r in ok], [float(r[metric]) for r in ok], "o-",
@@ -79,17 +97,18 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
                     label=f"{label}: diverged")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel(x_key)
-    ax.set_ylabel(metric)
+    ax.set_xlabel(f"{x_key}{_unit(units, x_key)}")
+    ax.set_ylabel(f"{metric}{_unit(units, metric)}")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     fig.tight_layout()
     _save(fig, path)
 
 
 def plot_heatmap(rows: Sequence[Mapping[str, Any]], x_key: str, y_key: str, metric: str,
-                 path: str | Path, title: str) -> None:
+                 path: str | Path, title: str,
+                 units: Mapping[str, str | None] | None = None) -> None:
     """`metric` over two numeric keys, one cell per row, its value written in it (log colour
     scale when every value is positive); runs that diverged or failed are crosses."""
     xs = sorted({float(r[x_key]) for r in rows})
@@ -115,10 +134,10 @@ def plot_heatmap(rows: Sequence[Mapping[str, Any]], x_key: str, y_key: str, metr
         ax.text(j, i, "×", ha="center", va="center", fontsize=14, color="tab:red")
     ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
     ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
-    ax.set_xlabel(x_key)
-    ax.set_ylabel(y_key)
+    ax.set_xlabel(f"{x_key}{_unit(units, x_key)}")
+    ax.set_ylabel(f"{y_key}{_unit(units, y_key)}")
     ax.set_title(title, fontsize=10)
-    fig.colorbar(image, ax=ax, label=metric)
+    fig.colorbar(image, ax=ax, label=f"{metric}{_unit(units, metric)}")
     fig.tight_layout()
     _save(fig, path)
 
@@ -137,6 +156,12 @@ def plot_characteristic(characteristic: ValveCharacteristic, path: str | Path,
     ax.legend(fontsize=8)
     fig.tight_layout()
     _save(fig, path)
+
+
+def _unit(units: Mapping[str, str | None] | None, key: str | None, sep: str = " ") -> str:
+    """`` [unit]`` of `key`, or "" if it has none."""
+    unit = (units or {}).get(key or "")
+    return f"{sep}[{unit}]" if unit else ""
 
 
 def _save(fig: Any, path: str | Path) -> None:

@@ -26,6 +26,7 @@ from dtdc_twin import __version__
 from dtdc_twin.machines.spec import DEFAULT_VIEWS
 from dtdc_twin.output import atomic_path
 from dtdc_twin.trajectory import Trajectory
+from dtdc_twin.views import View, panels
 
 APP_ID = "dtdc_twin"
 TIMELINE = "sim_time"
@@ -38,6 +39,7 @@ class RecordingContent:
       name: recording name (the scenario's name).
       scenario_yaml: the effective scenario, as YAML.
       summary: metric → value, stored as a table.
+      units: metric → its unit, the table's unit column.
       versions: package → version, stored in the recording (default: this environment's).
       views: plot layout: the machine's views (`dtdc_twin.machines.spec.View`).
       model: the MuJoCo model of the plant, for the 3D view (with the trajectory's body
@@ -47,8 +49,9 @@ class RecordingContent:
     name: str
     scenario_yaml: str
     summary: Mapping[str, Any] = field(default_factory=dict)
+    units: Mapping[str, str] = field(default_factory=dict)
     versions: Mapping[str, str] = field(default_factory=lambda: package_versions())
-    views: Sequence[tuple[str, Sequence[str]]] = DEFAULT_VIEWS
+    views: Sequence[View] = DEFAULT_VIEWS
     model: mujoco.MjModel | None = None
 
 
@@ -68,17 +71,23 @@ def entity(series_name: str) -> str:
     return f"/series/{series_name}"
 
 
-def blueprint(trajectory: Trajectory, views: Sequence[tuple[str, Sequence[str]]],
+def blueprint(trajectory: Trajectory, views: Sequence[View],
               with_scene: bool = False) -> rrb.Blueprint:
-    """Plot views for the series present, the summary and the scenario text beside them,
-    and the 3D scene on top when there is one."""
-    plots = [
-        rrb.TimeSeriesView(name=title,
-                           contents=[entity(s) for s in names if s in trajectory.series])
-        for title, names in views
-    ]
-    plots = [p for p, (_, names) in zip(plots, views, strict=True)
-             if any(s in trajectory.series for s in names)]
+    """Plot views for the series present, one unit each (`dtdc_twin.views.panels`, in the
+    data's SI unit, named with it; the channels of a series in other units hidden in that
+    view), the summary and the scenario text beside them, and the 3D scene on top when
+    there is one."""
+    plots = []
+    for panel in panels(views, trajectory.series):
+        overrides = {}
+        for name, channels in panel.channels.items():
+            size = len(trajectory.series[name].channels)
+            if len(channels) < size:
+                overrides[entity(name)] = rr.SeriesLines(
+                    visible_series=[i in channels for i in range(size)])
+        plots.append(rrb.TimeSeriesView(
+            name=f"{panel.title} [{panel.unit}]" if panel.unit else panel.title,
+            contents=[entity(s) for s in panel.channels], overrides=overrides or None))
     side = rrb.Vertical(rrb.TextDocumentView(origin="/summary", name="Summary"),
                         rrb.TextDocumentView(origin="/scenario", name="Scenario"),
                         row_shares=[1, 2])
@@ -120,7 +129,10 @@ def _log(rec: rr.RecordingStream, trajectory: Trajectory, content: RecordingCont
     for name, series in trajectory.series.items():
         path = entity(name)
         label = name.removeprefix("controller/")
-        rec.log(path, rr.SeriesLines(names=[f"{label} {c}" for c in series.channels]),
+        units = series.units or ("",) * len(series.channels)
+        rec.log(path, rr.SeriesLines(names=[f"{label} {c} [{u}]" if u else f"{label} {c}"
+                                            for c, u in zip(series.channels, units,
+                                                            strict=True)]),
                 static=True)
         rec.send_columns(path, indexes=index,
                          columns=rr.Scalars.columns(scalars=series.values))
@@ -128,8 +140,10 @@ def _log(rec: rr.RecordingStream, trajectory: Trajectory, content: RecordingCont
                                          media_type=rr.MediaType.MARKDOWN), static=True)
     versions = "\n".join(f"- {k} {v}" for k, v in content.versions.items())
     rec.log("/meta", rr.TextDocument(versions, media_type=rr.MediaType.MARKDOWN), static=True)
-    rows = "\n".join(f"| {k} | {_fmt(v)} |" for k, v in content.summary.items())
-    text = f"**{content.name}**\n\n| metric | value |\n|---|---|\n{rows}\n\n{versions}\n"
+    rows = "\n".join(f"| {k} | {_fmt(v)} | {content.units.get(k, '')} |"
+                     for k, v in content.summary.items())
+    text = (f"**{content.name}**\n\n| metric | value | unit |\n|---|---|---|\n{rows}\n\n"
+            f"{versions}\n")
     rec.log("/summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
 

@@ -23,7 +23,7 @@ from dtdc_twin.metrics import summarize
 from dtdc_twin.output import atomic_path
 from dtdc_twin.paths import SCENARIOS_DIR
 from dtdc_twin.plots import plot_characteristic, plot_runs, plot_sweep
-from dtdc_twin.sweep import sweep
+from dtdc_twin.sweep import sweep, units_of
 
 FO, TL, EX = (SCENARIOS_DIR / d for d in ("first_order", "two_link", "excavator"))
 PAYLOADS = (0, 100, 300, 600, 1000)
@@ -67,7 +67,7 @@ def _runs(paths: Sequence[Path], *overrides: str) -> list[tuple[str, Any, Any, A
     """(name, trajectory, summary, scenario) of each scenario."""
     loaded = [scenario.load(path, list(overrides)) for path in paths]
     trajectories = simulate_batch(loaded, [str(p) for p in paths])
-    return [(sc.name, tr, summarize(tr, sc.metrics), sc)
+    return [(sc.name, tr, summarize(tr, sc.metrics, spec_of(sc)), sc)
             for sc, tr in zip(loaded, trajectories, strict=True)]
 
 
@@ -82,17 +82,17 @@ def first_order(report: Report) -> None:
     _plot(report, runs, "fig1_tdc.png", "Fig. 1: continuous TDC vs its naive discretization")
     runs2 = _runs([FO / "fig2_dt_tdc_T004.yaml", FO / "fig2_dt_tdc_T04.yaml"])
     _plot(report, runs2, "fig2_dt_tdc.png", "Fig. 2: DT-TDC at T = 0.04 s and 0.4 s")
-    report.table(["scenario", "status", "peak error", "peak error after transient",
-                  "final error"],
-                 [(n, s.status, s.peak_error, s.peak_error_after, s.final_error)
+    report.table(["scenario", "status", "peak error [-]", "peak error after transient [-]",
+                  "final error [-]"],
+                 [(n, s.status, s["peak_error_x"], s["peak_error_after_x"], s["final_error_x"])
                   for n, _, s, _ in runs + runs2])
     base = scenario.load(FO / "fig2_dt_tdc_T004.yaml", ["duration=20", "metrics.transient=5",
                                                          "metrics.max_abs_error=2"])
     periods = [0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.7, 1.0, 1.5, 2.0]
     rows = sweep(base, {"period": periods, "controller.kind": ["dt_tdc", "naive_tdc"]}, "report")
-    plot_sweep(rows, "period", "peak_error_after", "controller.kind",
+    plot_sweep(rows, "period", "peak_error_after_x", "controller.kind",
                report.figure("first_order_period_sweep.png", "stability in T"),
-               "first-order plant: error after 5 s against T")
+               "first-order plant: error after 5 s against T", units_of(base, rows))
     converged = [r["period"] for r in rows if r["controller.kind"] == "dt_tdc"
                  and r["status"] == "converged"]
     naive_ok = [r["period"] for r in rows if r["controller.kind"] == "naive_tdc"
@@ -100,9 +100,9 @@ def first_order(report: Report) -> None:
     report.text(f"Of the {len(periods)} periods tried ({periods[0]} … {periods[-1]} s), DT-TDC "
                 f"converges at {len(converged)} (T = {', '.join(map(str, converged))} s); the "
                 f"naive discretization escapes divergence at {len(naive_ok)}.")
-    report.table(["T [s]", "law", "status", "peak error after 5 s"],
-                 [(r["period"], r["controller.kind"], r["status"], r.get("peak_error_after", ""))
-                  for r in rows])
+    report.table(["T [s]", "law", "status", "peak error after 5 s [-]"],
+                 [(r["period"], r["controller.kind"], r["status"],
+                   r.get("peak_error_after_x", "")) for r in rows])
 
 
 def two_link(report: Report) -> None:
@@ -117,25 +117,29 @@ def two_link(report: Report) -> None:
                         ("computed torque", "steps_computed_torque_0kg")):
         rows = sweep(scenario.load(TL / f"{path}.yaml"), {"plant.payload_mass": list(PAYLOADS)},
                      "report")
-        peaks[label] = [r["peak_error"] for r in rows]
-        table += [(label, r["plant.payload_mass"], r["peak_error"], r["peak_error_after"],
-                   r["rms_error"], r["control_peak"]) for r in rows]
-    report.table(["controller", "payload [kg]", "peak error [rad]", "peak after 3 s",
-                  "RMS error", "peak torque [N·m]"], table)
+        peaks[label] = [max(r["peak_error_q1"], r["peak_error_q2"]) for r in rows]
+        table += [(label, r["plant.payload_mass"],
+                   *(r[f"{f}_{q}"] for f in ("peak_error", "peak_error_after", "rms_error")
+                     for q in ("q1", "q2")),
+                   r["control_peak_tau1"], r["control_peak_tau2"]) for r in rows]
+    report.table(["controller", "payload [kg]", "peak error q1 [rad]", "q2 [rad]",
+                  "peak after 3 s q1 [rad]", "q2 [rad]", "RMS error q1 [rad]", "q2 [rad]",
+                  "peak torque τ1 [N·m]", "τ2 [N·m]"], table)
     ratios = ", ".join(f"{k} ×{v[2] / v[0]:.2f}" for k, v in peaks.items())
-    report.text(f"Peak error at 300 kg against 0 kg: {ratios}.")
-    rows = sweep(scenario.load(TL / "fig3_dt_tdc_0kg.yaml"),
-                 {"period": [0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3],
-                  "plant.payload_mass": [0, 300]}, "report")
-    plot_sweep(rows, "period", "peak_error", "plant.payload_mass",
+    report.text(f"Peak error at 300 kg against 0 kg (the larger of the two joints', in "
+                f"rad): {ratios}.")
+    arm = scenario.load(TL / "fig3_dt_tdc_0kg.yaml")
+    rows = sweep(arm, {"period": [0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3],
+                       "plant.payload_mass": [0, 300]}, "report")
+    plot_sweep(rows, "period", "peak_error_q2", "plant.payload_mass",
                report.figure("two_link_period_sweep.png", "two-link stability in T"),
-               "two-link DT-TDC: peak error against T")
+               "two-link DT-TDC: stick's peak error against T", units_of(arm, rows))
     ok = sorted({r["period"] for r in rows} - {r["period"] for r in rows
                                                 if r["status"] != "converged"})
     report.text(f"Converged at both payloads for T = {', '.join(map(str, ok))} s.")
-    report.table(["T [s]", "payload [kg]", "status", "peak error [rad]"],
-                 [(r["period"], r["plant.payload_mass"], r["status"], r.get("peak_error", ""))
-                  for r in rows])
+    report.table(["T [s]", "payload [kg]", "status", "peak error q1 [rad]", "q2 [rad]"],
+                 [(r["period"], r["plant.payload_mass"], r["status"],
+                   r.get("peak_error_q1", ""), r.get("peak_error_q2", "")) for r in rows])
 
 
 def excavator(report: Report) -> None:
@@ -161,12 +165,13 @@ def excavator(report: Report) -> None:
                                                "digging_dt_tdc", "digging_pi", "hold_payload")])
     _plot(report, [runs[0], others[0], others[1]], "excavator_baselines.png",
           "levelling: DT-TDC, Γ⁻¹ + PI, Γ⁻¹ alone")
-    keys = ("peak_levelling_error", "peak_path_error", "peak_bucket_angle_drift",
-            "rms_velocity_error_boom", "rms_velocity_error_stick", "rms_velocity_error_bucket",
-            "peak_loop_violation")
-    report.table(["scenario", "levelling [m]", "path [m]", "bucket angle [rad]",
-                  "RMS v boom [m/s]", "stick", "bucket", "loop violation [m]"],
-                 [(n, *(tr.metrics[k] for k in keys)) for n, tr, _, _ in runs + others])
+    keys = ("peak_error_tip_speed", "peak_error_omega", "peak_levelling_error",
+            "peak_path_error", "peak_bucket_angle_drift", "rms_velocity_error_boom",
+            "rms_velocity_error_stick", "rms_velocity_error_bucket", "peak_loop_violation")
+    report.table(["scenario", "tip speed error [m/s]", "angular rate error [rad/s]",
+                  "levelling [m]", "path [m]", "bucket angle [rad]", "RMS v boom [m/s]",
+                  "stick [m/s]", "bucket [m/s]", "loop violation [m]"],
+                 [(n, *(s[k] for k in keys)) for n, _, s, _ in runs + others])
     rows = sweep(scenario.load(EX / "levelling_dt_tdc_0kg.yaml"),
                  {"reference.time_constant": [0.03, 0.05, 0.08, 0.1, 0.15, 0.2]}, "report")
     report.text("The desired-dynamics time constant, the DT-TDC's tuning knob:")

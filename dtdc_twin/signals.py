@@ -13,6 +13,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from dtdc_twin.units import Hertz, NonNegativeSeconds, Seconds
+
 
 class _Signal(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -40,7 +42,7 @@ class Step(_Signal):
     """s(t) = initial for t < time, final afterwards (the step is taken at t = time)."""
 
     kind: Literal["step"]
-    time: float = Field(0.0, ge=0.0)
+    time: NonNegativeSeconds = 0.0
     initial: float = 0.0
     final: float
 
@@ -55,8 +57,8 @@ class Ramp(_Signal):
     """Goes linearly from `initial` at `start` to `final` at `end`, constant outside."""
 
     kind: Literal["ramp"]
-    start: float = Field(ge=0.0)
-    end: float
+    start: NonNegativeSeconds
+    end: Seconds
     initial: float = 0.0
     final: float
 
@@ -79,7 +81,7 @@ class Piecewise(_Signal):
     value until the next time. Before times[0] and after times[-1] the end values hold."""
 
     kind: Literal["piecewise"]
-    times: tuple[float, ...] = Field(min_length=1)
+    times: tuple[Seconds, ...] = Field(min_length=1)
     values: tuple[float, ...] = Field(min_length=1)
     interpolation: Literal["linear", "hold"] = "linear"
 
@@ -108,9 +110,9 @@ class Sine(_Signal):
 
     kind: Literal["sine"]
     amplitude: float
-    frequency: float = Field(gt=0.0)
+    frequency: Hertz
     offset: float = 0.0
-    start: float = Field(0.0, ge=0.0)
+    start: NonNegativeSeconds = 0.0
 
     def __call__(self, t: ArrayLike) -> NDArray[np.float64]:
         t = np.asarray(t, dtype=float)

@@ -13,6 +13,7 @@ import dataclasses
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +24,9 @@ from dtdc_twin.plant import Plant, Vector
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.sensors import SampledSensors
 from dtdc_twin.trajectory import Analysis, Series, Trajectory
+
+if TYPE_CHECKING:
+    from dtdc_twin.machines.spec import ChannelUnits
 
 
 @dataclass(frozen=True)
@@ -37,11 +41,15 @@ class Parts:
 
 @dataclass(frozen=True)
 class Judge:
-    """How runs end and are judged: ``diverged`` once any |e| > `max_abs_error` (or e or u is
-    not finite), ``converged`` if |e| ≤ `tolerance` over the last `final_window` [s]."""
+    """How runs end and are judged, channel by channel of the tracked quantities:
+    ``diverged`` once any channel's |e| > its `max_abs_error` (or e or u is not finite),
+    ``converged`` if every channel's |e| ≤ its `tolerance` over the last `final_window` [s].
 
-    max_abs_error: float
-    tolerance: float
+    `max_abs_error` and `tolerance` are in each channel's unit: (m,) arrays, or one number
+    for every channel."""
+
+    max_abs_error: Vector | float
+    tolerance: Vector | float
     final_window: float
 
 
@@ -58,6 +66,7 @@ class Simulation:
       sensors: the sampling noise and quantization of each simulation.
       judge: the stop rule and the convergence test.
       analyse: the machine's own metrics of a finished run, or None.
+      units: the unit of every channel, given to the trajectories' series, or None.
     """
 
     plant: Plant
@@ -68,6 +77,7 @@ class Simulation:
     sensors: SampledSensors
     judge: Judge
     analyse: Analysis | None = None
+    units: ChannelUnits | None = None
 
     def __post_init__(self) -> None:
         periods = {"plant": self.plant.period, "controller": self.controller.period,
@@ -161,10 +171,21 @@ class Stepper:
                     self._pose_log = np.full((sim.n, self._size, *poses.shape[1:]), np.nan)
                 self._pose_log[:, k] = poses
         self.error = tracked - self.desired[:, k]
-        beyond = self.active & ~np.all(np.abs(self.error) <= sim.judge.max_abs_error, axis=1)
-        self._stop(beyond, "the tracking error left the bound max_abs_error "
-                   f"= {sim.judge.max_abs_error:g} or is not finite")
+        inside = np.abs(self.error) <= sim.judge.max_abs_error
+        for i in np.flatnonzero(self.active & ~np.all(inside, axis=1)):
+            self._stop(np.arange(sim.n) == i, self._beyond(int(np.argmin(inside[i]))))
         return y
+
+    def _beyond(self, channel: int) -> str:
+        """Why a simulation stops whose tracking error left the bound in `channel`."""
+        sim = self.simulation
+        name = sim.plant.tracked_names[channel]
+        bound = float(np.broadcast_to(sim.judge.max_abs_error, (len(self.error[0]),))[channel])
+        unit = f" {sim.units.of_series('error', len(self.error[0]))[channel]}" \
+            if sim.units is not None and sim.units.of_series("error", len(self.error[0])) \
+            else ""
+        return (f"the tracking error of {name} left the bound metrics.max_abs_error = "
+                f"{bound:g}{unit} or is not finite")
 
     def record(self, u: Vector, diagnostics: Mapping[str, Vector] | None = None) -> None:
         """Record u(k), (n, p), and the controller's diagnostics at t_k; a simulation whose
@@ -231,6 +252,11 @@ class Stepper:
                 diverged_at=float(t[self.last[i]]) if stopped else None,
                 wall_time=self.wall_time / sim.n, reason=self.reason[i],
                 body_poses=None if self._pose_log is None else self._pose_log[i, rows])
+            if sim.units is not None:
+                units = sim.units
+                trajectory = dataclasses.replace(trajectory, series={
+                    name: dataclasses.replace(s, units=units.of_series(name, len(s.channels)))
+                    for name, s in trajectory.series.items()})
             out.append(_judged(trajectory, sim))
         return out
 
@@ -241,16 +267,17 @@ def _judged(trajectory: Trajectory, sim: Simulation) -> Trajectory:
         metrics, derived = sim.analyse(trajectory, sim.reference)
         trajectory = dataclasses.replace(trajectory, metrics=metrics,
                                          series={**trajectory.series, **derived})
-    if trajectory.diverged_at is None and final_error(trajectory, sim.judge.final_window) \
-            <= sim.judge.tolerance:
+    if trajectory.diverged_at is None and np.all(
+            final_error(trajectory, sim.judge.final_window) <= sim.judge.tolerance):
         trajectory = dataclasses.replace(trajectory, status="converged")
     return trajectory
 
 
-def final_error(trajectory: Trajectory, final_window: float) -> float:
-    """max |e| over t ≥ t_end − final_window."""
+def final_error(trajectory: Trajectory, final_window: float) -> Vector:
+    """Per tracked channel, max |e| over t ≥ t_end − final_window, (m,), each in its
+    channel's unit."""
     t, e = trajectory.t, trajectory["error"]
-    return float(np.max(np.abs(e[t >= t[-1] - final_window + 1e-12])))
+    return np.max(np.abs(e[t >= t[-1] - final_window + 1e-12]), axis=0)
 
 
 def run_batch(simulation: Simulation, poses: bool = False) -> list[Trajectory]:

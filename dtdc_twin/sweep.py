@@ -10,6 +10,7 @@ import io
 import itertools
 import json
 import math
+import re
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,10 +21,10 @@ import yaml
 from pydantic import ValidationError
 
 from dtdc_twin.assemble import assemble, batches, spec_of
-from dtdc_twin.config import NormalUncertainty, Uncertainty, UniformUncertainty
+from dtdc_twin.config import NormalUncertainty, Uncertainty, UniformUncertainty, unit_of
 from dtdc_twin.distributed import map_unordered
 from dtdc_twin.errors import DtdcError, OutputError, ScenarioError
-from dtdc_twin.metrics import Summary, summarize
+from dtdc_twin.metrics import Summary, figure_units, summarize
 from dtdc_twin.output import atomic_path
 from dtdc_twin.scenario import Scenario, with_overrides
 from dtdc_twin.simulation import run_batch
@@ -33,6 +34,8 @@ Row = dict[str, Any]
 #: Wraps the iterator of finished rows, given how many runs there are to do (a progress bar).
 Progress = Callable[[Iterator[Row], int], Iterable[Row]]
 RESULTS = "results.csv"
+#: The unit suffix of a results table's column header: ``peak_error_x [-]``.
+_UNIT = re.compile(r" \[[^\]]*\]$")
 _SPECS: dict[str, tuple[type[UniformUncertainty] | type[NormalUncertainty], tuple[str, str]]] = {
     "uniform": (UniformUncertainty, ("low", "high")),
     "normal": (NormalUncertainty, ("mean", "std"))}
@@ -128,6 +131,7 @@ def plan(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str,
     for point in points(grid):
         for index, drawn in enumerate(draws):
             variant = _variant(scenario, point | drawn, origins, source)
+            point = {k: _si_value(variant, k, v) for k, v in point.items()}
             columns = point | {"sample": index} | drawn if samples else point
             tasks.append(Task(_key(variant, index), columns, variant, source))
     if len({t.key for t in tasks}) < len(tasks):
@@ -171,6 +175,29 @@ def _from_grid(exc: ScenarioError, origins: Mapping[str, str]) -> ScenarioError:
     return ScenarioError(f"{origin} {item}" if origin else exc.source, exc.key, exc.message)
 
 
+def _si_value(scenario: Scenario, key: str, given: Any) -> Any:
+    """The value at `key` as the validated scenario holds it (in SI: ``20 ms`` → 0.02) where
+    `given` was a string with a unit, else `given`."""
+    if not isinstance(given, str):
+        return given
+    node: Any = scenario.model_dump(mode="json")
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return given
+        node = node[part]
+    return node if isinstance(node, int | float) else given
+
+
+def units_of(scenario: Scenario, rows: Iterable[Mapping[str, Any]] = (),
+             keys: Iterable[str] = ()) -> dict[str, str]:
+    """The unit of each column of a sweep's rows: the scenario keys varied (`keys` and any
+    of the rows' columns that is a scenario key with a unit) and every figure of merit."""
+    columns = dict.fromkeys([*keys, *(k for r in rows for k in r)])
+    kind = type(scenario)
+    units = {k: u for k in columns if (u := unit_of(kind, k)) is not None}
+    return units | figure_units(spec_of(scenario))
+
+
 def _key(scenario: Scenario, sample: int) -> str:
     text = json.dumps([scenario.model_dump(mode="json"), sample], sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -199,7 +226,8 @@ def sweep(scenario: Scenario, grid: Mapping[str, Sequence[Any]], source: str, *,
       the rows in grid order: ``key``, `Task.point`, then the `Summary` fields.
     """
     tasks = plan(scenario, grid, source, samples, seed, uncertain)
-    results = Results(out / RESULTS) if out is not None else None
+    units = units_of(scenario, [t.point for t in tasks[:1]])
+    results = Results(out / RESULTS, units) if out is not None else None
     done = {t.key: results.rows[t.key] for t in tasks if results and t.key in results.rows}
     todo = [t for t in tasks if t.key not in done]
     record_dir = (out / "runs").absolute() if out is not None and record else None
@@ -247,7 +275,7 @@ def evaluate(task: Task, record_dir: Path | None = None) -> Row:
 
 
 def _row(task: Task, trajectory: Trajectory, record_dir: Path | None, model: Any) -> Row:
-    summary = summarize(trajectory, task.scenario.metrics)
+    summary = summarize(trajectory, task.scenario.metrics, spec_of(task.scenario))
     if record_dir is not None:
         _record(task, trajectory, summary, record_dir / f"{task.key}.rrd", model)
     return {"key": task.key, **task.point, **summary.as_dict()}
@@ -261,7 +289,7 @@ def _record(task: Task, trajectory: Trajectory, summary: Summary, path: Path,
     spec = spec_of(task.scenario)
     content = recording.RecordingContent(
         f"{task.scenario.name}_{task.key}", dump(task.scenario), summary.as_dict(),
-        views=spec.views, model=model)
+        units=summary.units, views=spec.views, model=model)
     recording.write(trajectory, content, path)
 
 
@@ -290,22 +318,24 @@ def aggregate(rows: Iterable[Mapping[str, Any]], keys: Sequence[str], metric: st
 
 
 class Results:
-    """A sweep's results table (CSV, one row per run, ``key`` first): the finished rows by
-    key, each appended to the file as it comes (the file is rewritten when a row brings new
+    """A sweep's results table (CSV, one row per run, ``key`` first; a column with a unit
+    has it in its header, ``peak_error_x [-]``, see `write_csv`): the finished rows by key,
+    each appended to the file as it comes (the file is rewritten when a row brings new
     columns, and once on opening, which drops a row cut short by a kill)."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, units: Mapping[str, str] | None = None) -> None:
         self.path = path
+        self.units = dict(units or {})
         self.fields, self.rows = read_rows(path) if path.exists() else ([], {})
         if self.fields:
-            write_csv(self.rows.values(), path, self.fields)
+            write_csv(self.rows.values(), path, self.fields, self.units)
 
     def append(self, row: Row) -> None:
         """Add a finished run's row."""
         self.rows[row["key"]] = row
         if not set(row) <= set(self.fields):
             self.fields = list(dict.fromkeys([*self.fields, *row]))
-            write_csv(self.rows.values(), self.path, self.fields)
+            write_csv(self.rows.values(), self.path, self.fields, self.units)
             return
         try:
             with self.path.open("a", newline="") as f:
@@ -315,14 +345,16 @@ class Results:
 
 
 def read_rows(path: Path) -> tuple[list[str], dict[str, Row]]:
-    """The header and the complete rows (by key) of a results table; numbers come back as
-    numbers, empty cells as absent keys."""
+    """The column names (without their units) and the complete rows (by key) of a results
+    table; numbers come back as numbers, empty cells as absent keys."""
     try:
         text = path.read_text()
     except OSError as exc:
         raise OutputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    reader = csv.DictReader(io.StringIO(text[: text.rfind("\n") + 1]))
-    fields = list(reader.fieldnames or [])
+    body = io.StringIO(text[: text.rfind("\n") + 1])
+    header = next(csv.reader(body), [])
+    fields = [_UNIT.sub("", h) for h in header]
+    reader = csv.DictReader(body, fieldnames=fields)
     if fields and fields[0] != "key":
         raise DtdcError(f"{path}: not a sweep's results table (its first column is not key)")
     rows = {r["key"]: {k: v if k == "key" else _number(v) for k, v in r.items() if v}
@@ -331,14 +363,16 @@ def read_rows(path: Path) -> tuple[list[str], dict[str, Row]]:
 
 
 def write_csv(rows: Iterable[Mapping[str, Any]], path: Path,
-              fields: Sequence[str] | None = None) -> None:
-    """Write `rows` as CSV (columns: `fields`, default every key of any row)."""
+              fields: Sequence[str] | None = None,
+              units: Mapping[str, str] | None = None) -> None:
+    """Write `rows` as CSV (columns: `fields`, default every key of any row); the header of
+    a column with a unit in `units` is ``name [unit]``."""
     rows = list(rows)
     fields = fields or list(dict.fromkeys(k for r in rows for k in r))
+    units = units or {}
     with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(rows)
+        csv.writer(f).writerow([f"{k} [{units[k]}]" if units.get(k) else k for k in fields])
+        csv.DictWriter(f, fieldnames=fields).writerows(rows)
 
 
 def _number(text: str) -> Any:

@@ -15,10 +15,12 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class Series:
-    """A sampled multi-channel signal: `values` (N, len(channels))."""
+    """A sampled multi-channel signal: `values` (N, len(channels)); `units`: the SI unit of
+    each channel (``-`` dimensionless; () where unknown)."""
 
     channels: tuple[str, ...]
     values: NDArray[np.float64]
+    units: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

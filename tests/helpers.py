@@ -10,6 +10,7 @@ from dtdc_twin.paths import SCENARIOS_DIR
 from dtdc_twin.trajectory import Trajectory
 
 FIRST_ORDER = SCENARIOS_DIR / "first_order"
+EXCAVATOR = SCENARIOS_DIR / "excavator"
 
 
 def run_file(path: Path, *overrides: str) -> tuple[scenario.Scenario, Trajectory]:

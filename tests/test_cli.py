@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from dtdc_twin.cli import main
-from tests.helpers import FIRST_ORDER
+from tests.helpers import EXCAVATOR, FIRST_ORDER
 
 BASE = FIRST_ORDER / "fig2_dt_tdc_T04.yaml"
 
@@ -19,10 +19,19 @@ def test_run_prints_the_summary_and_writes_the_recording(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "runs" / "fig2.rrd"
     assert main(["run", str(BASE), "--out", str(out)]) == 0
-    text = capsys.readouterr().out
-    for label in ("status", "converged", "peak error after", "rms error", "final error",
-                  "control rms", "sim time", "wall time", "real time factor"):
-        assert label in text
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split() == ["figure", "value", "unit"]
+    assert lines[2].split() == ["status", "converged"]
+    figures = {line.split()[0]: line.split()[1:] for line in lines[3:-1]}
+    # every figure printed with its unit: x is dimensionless, u and its effort in 1/s
+    assert all(len(cells) == 2 for cells in figures.values())
+    units = {name: cells[1] for name, cells in figures.items()}
+    assert units == {**{f"{f}_x": "-" for f in ("peak_error", "rms_error", "peak_error_after",
+                                                "rms_error_after", "final_error")},
+                     "control_peak_u": "1/s", "control_rms_u": "1/s", "sim_time": "s",
+                     "wall_time": "s", "real_time_factor": "-"}
+    assert figures["sim_time"] == ["8", "s"]
+    assert lines[-1] == f"recording: {out}"
     assert out.stat().st_size > 1000
 
 
@@ -32,6 +41,34 @@ def test_run_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert summary["status"] == "converged"
     assert summary["sim_time"] == pytest.approx(8.0)
     assert summary["recording"] is None
+    numbers = {k for k, v in summary.items() if isinstance(v, float)}
+    assert numbers == set(summary["units"])  # every number has its unit, and only numbers
+    assert summary["units"]["sim_time"] == "s" and summary["units"]["peak_error_x"] == "-"
+
+
+def test_excavator_json_has_no_figure_mixing_units(capsys: pytest.CaptureFixture[str]) -> None:
+    """The excavator's V_x, V_z [m/s] and Ω [rad/s] are judged apart; the tip speed error is
+    the norm of V_x and V_z only."""
+    assert main(["run", str(EXCAVATOR / "levelling_dt_tdc_0kg.yaml"), "--no-record", "--json",
+                 "--set", "duration=3"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    units = summary["units"]
+    assert units["peak_error_vx"] == units["peak_error_vz"] == "m/s"
+    assert units["peak_error_omega"] == units["final_error_omega"] == "rad/s"
+    assert units["peak_error_tip_speed"] == "m/s"
+    assert units["control_peak_u_boom"] == "-" and units["peak_levelling_error"] == "m"
+    assert "peak_error" not in summary  # no max over channels of different units
+    vx, vz = summary["peak_error_vx"], summary["peak_error_vz"]
+    assert max(vx, vz) <= summary["peak_error_tip_speed"] <= (vx**2 + vz**2) ** 0.5
+
+
+def test_compare_table_headers_carry_the_units(capsys: pytest.CaptureFixture[str]) -> None:
+    paths = [str(EXCAVATOR / n) for n in ("levelling_dt_tdc_0kg.yaml", "levelling_pi_0kg.yaml")]
+    assert main(["compare", *paths, "--set", "duration=2"]) == 0
+    header = capsys.readouterr().out.splitlines()[1]
+    for column in ("peak_error_tip_speed [m/s]", "peak_error_omega [rad/s]",
+                   "peak_levelling_error [m]", "rms_velocity_error_boom [m/s]"):
+        assert column in header
 
 
 def test_bad_scenario_is_one_line_exit_2_and_leaves_outputs_alone(tmp_path: Path) -> None:
@@ -70,7 +107,12 @@ def test_sweep_table_csv_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[
     table = capsys.readouterr().out
     assert table.count("converged") >= 2 and "diverged at t =" in table
     rows = csv_path.read_text().splitlines()
-    assert len(rows) == 5 and rows[0].startswith("key,period,controller.kind,status")
+    assert len(rows) == 5 and rows[0].startswith("key,period [s],controller.kind,status,"
+                                                 "peak_error_x [-],")
+    assert "control_peak_u [1/s]" in rows[0] and "wall_time [s]" in rows[0]
+    header = table.splitlines()[1]
+    assert header.split()[:4] == ["period", "[s]", "controller.kind", "status"]
+    assert "peak_error_after_x [-]" in header
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

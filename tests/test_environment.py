@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dtdc_twin import scenario
-from dtdc_twin.assemble import assemble, simulate
+from dtdc_twin.assemble import assemble, simulate, spec_of
 from dtdc_twin.controllers.base import Controller
 from dtdc_twin.environment import make_environment
 from dtdc_twin.paths import SCENARIOS_DIR
@@ -53,8 +53,10 @@ def test_the_scenario_controller_reproduces_the_runner(path: Path,
     np.testing.assert_array_equal(np.array([s.observation["time"] for s in steps]),
                                   expected.t)
     np.testing.assert_array_equal(controls, expected["control"])
+    scales = np.array([spec_of(sc).error_scales[c] for c in expected.series["error"].channels])
     np.testing.assert_allclose([s.reward for s in steps[1:]],
-                               -np.sum(expected["error"][1:] ** 2, axis=1), rtol=1e-12)
+                               -np.sum((expected["error"][1:] / scales) ** 2, axis=1),
+                               rtol=1e-12)
     assert steps[-1].discount == (0.0 if expected.status == "diverged" else 1.0)
 
 
@@ -118,3 +120,19 @@ def test_the_control_period_is_the_environment_step() -> None:
     assert env.control_timestep() == sc.period == env.physics.time()
     plant = env.physics.stepper.simulation.plant
     assert plant.time == pytest.approx(sc.period)  # MuJoCo's clock, shared
+
+
+def test_the_reward_is_dimensionless_each_channel_over_its_scale() -> None:
+    """The excavator's reward weighs V_x, V_z against 5 mm/s and Ω against 0.05 rad/s: an
+    error of one scale in any channel costs 1, whatever its unit."""
+    sc = scenario.load(LEVELLING, ["duration=0.5"])
+    spec = spec_of(sc)
+    assert spec.error_scales == {"vx": 0.005, "vz": 0.005, "omega": 0.05}
+    assert set(spec.error_scales) == set(spec.units.tracked)
+    env = make_environment(sc)
+    env.reset()
+    stepper = env.task.stepper
+    for channel, scale in enumerate((0.005, 0.005, 0.05)):
+        stepper.error = np.zeros((1, 3))
+        stepper.error[0, channel] = scale
+        assert env.task.get_reward(env.physics) == pytest.approx(-1.0, rel=1e-12)

@@ -17,7 +17,7 @@ from dtdc_twin.config import DiscreteTDCConfig, FirstOrderReferenceConfig, Scena
 from dtdc_twin.controllers.base import ControlAffineModel
 from dtdc_twin.controllers.dt_tdc import DiscreteTDC
 from dtdc_twin.errors import ScenarioError
-from dtdc_twin.machines.spec import MachineSpec
+from dtdc_twin.machines.spec import ChannelUnits, MachineSpec
 from dtdc_twin.metrics import summarize
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.simulation import Parts
@@ -91,7 +91,10 @@ duration: 3
 
 @pytest.fixture
 def toy_machine() -> Iterator[MachineSpec]:
+    units = ChannelUnits(inputs={"u": "m/s"}, sensors={"x": "m"}, tracked={"x": "m"},
+                         truth={"disturbance": ("m/s",)}, diagnostics={"delta_hat": ("m/s",)})
     spec = MachineSpec(kind="toy_integrator", scenario=IntegratorScenario, build=build,
+                       units=units, error_scales={"x": 0.01}, headline=("peak_error_x",),
                        batch_keys=("plant.x0",))
     machines.register(spec)
     yield spec
@@ -108,7 +111,10 @@ def test_a_registered_machine_runs_like_a_shipped_one(toy_machine: MachineSpec) 
     e = trajectory["error"][:, 0]
     assert e[1] == pytest.approx(0.01 * 0.5, abs=1e-12)
     np.testing.assert_allclose(e[2:], (1 - 0.01 / 0.5) * e[1:-1], rtol=0, atol=1e-12)
-    assert summarize(trajectory, sc.metrics).status == "converged"
+    summary = summarize(trajectory, sc.metrics, toy_machine)
+    assert summary.status == "converged"
+    assert summary.units["peak_error_x"] == "m" and summary.units["control_peak_u"] == "m/s"
+    assert trajectory.series["truth/disturbance"].units == ("m/s",)
     others = [scenario.parse(TOY, "toy.yaml", [f"plant.x0={x}"]) for x in (0.0, 0.4)]
     for alone, together in zip([simulate(s) for s in others], simulate_batch(others),
                                strict=True):

@@ -32,8 +32,8 @@ def test_every_shipped_scenario_loads_and_assembles(path: Path) -> None:
      "uncertainty, seed)"),
     ("controller.kind=lqr", "--set controller.kind=lqr: controller.kind: unknown kind "
      "'lqr' (allowed: dt_tdc, continuous_tdc, naive_tdc)"),
-    ("period=fast", "--set period=fast: period: must be a valid number, unable to parse "
-     "string as a number, got 'fast'"),
+    ("period=fast", "--set period=fast: period: 'fast': unknown unit 'fast': expected a time "
+     "as a number in s or with a unit (e.g. '20 ms')"),
     ("period=-0.1", "--set period=-0.1: period: must be greater than 0"),
     ("duration=0.01", "--set duration=0.01: duration: must be at least one period (0.04 s)"),
     ("reference.time_constant=[1, 0]",

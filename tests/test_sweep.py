@@ -132,8 +132,8 @@ def test_failing_and_diverging_runs_become_rows(monkeypatch: pytest.MonkeyPatch)
     monkeypatch.setattr(sweep_module, "run_batch", flaky)
     rows = sweep(SC, GRID, SOURCE)
     assert rows[0]["status"] == "error: FloatingPointError: overflow in the plant"
-    assert "peak_error" not in rows[0] and rows[0]["period"] == 0.2
-    assert rows[1]["status"].startswith("diverged at t = ") and rows[1]["peak_error"] > 1
+    assert "peak_error_x" not in rows[0] and rows[0]["period"] == 0.2
+    assert rows[1]["status"].startswith("diverged at t = ") and rows[1]["peak_error_x"] > 1
     assert rows[2]["status"] == "converged"
 
 
@@ -185,8 +185,11 @@ def test_the_command_line_writes_results_a_heat_map_and_recordings(
     captured = capsys.readouterr()
     fields, rows = read_rows(out / "results.csv")
     assert fields[:6] == ["key", "period", "plant.x0", "sample", "controller.gain", "status"]
-    assert len(rows) == 8 and "peak_error_after" in fields
-    assert (out / "peak_error_after.png").read_bytes()[:8] == PNG
+    assert len(rows) == 8 and "peak_error_after_x" in fields  # the default --metric
+    header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    assert header[:6] == ["key", "period [s]", "plant.x0 [-]", "sample", "controller.gain",
+                          "status"]
+    assert (out / "peak_error_after_x.png").read_bytes()[:8] == PNG
     assert sorted(p.stem for p in (out / "runs").glob("*.rrd")) == sorted(rows)
     table = captured.out.splitlines()
     assert "over the samples of each point" in table[0] and len(table) == 3 + 4
@@ -202,5 +205,6 @@ def test_a_grid_key_given_twice_and_an_unknown_metric_are_refused_up_front(
     assert main(["sweep", path, "--grid", "period=0.1", "--grid", "period=0.2"]) == 2
     assert "period: given twice" in capsys.readouterr().err
     assert main(["sweep", path, "--grid", "period=0.1,0.2", "--metric", "nope"]) == 2
-    assert "--metric: nope: not a metric of these runs (allowed: peak_error" in \
-        capsys.readouterr().err
+    assert "--metric: nope: not a figure of these runs (allowed: peak_error_x, rms_error_x, " \
+        "peak_error_after_x, rms_error_after_x, final_error_x, control_peak_u, control_rms_u, " \
+        "sim_time, wall_time, real_time_factor)\n" in capsys.readouterr().err

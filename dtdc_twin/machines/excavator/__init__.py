@@ -3,7 +3,6 @@ truth model, under the joystick layer and per-cylinder DT-TDC (paper §5, Figs. 
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
@@ -28,7 +27,7 @@ from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
 from dtdc_twin.machines.excavator.joystick import JoystickLayer
 from dtdc_twin.machines.excavator.kinematics import ExcavatorGeometry
 from dtdc_twin.machines.excavator.plant import ExcavatorPlant
-from dtdc_twin.machines.spec import MachineSpec, View
+from dtdc_twin.machines.spec import ChannelUnits, MachineSpec, View
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.simulation import Parts
 
@@ -53,12 +52,8 @@ def build_plant(configs: Sequence[ExcavatorPlantConfig], period: float, tau: flo
 
 
 def hydraulic_params(config: ExcavatorPlantConfig, source: str) -> HydraulicParams:
-    """The hydraulic truth parameters of a plant section (its overrides of the defaults)."""
-    known = {f.name for f in dataclasses.fields(HydraulicParams)}
-    for key in config.hydraulics:
-        if key not in known:
-            raise ScenarioError(source, f"plant.hydraulics.{key}", "unknown key in "
-                                f"plant.hydraulics (allowed: {', '.join(sorted(known))})")
+    """The hydraulic truth parameters of a plant section (its overrides of the defaults,
+    validated in SI by `ExcavatorPlantConfig`)."""
     try:
         return HydraulicParams(**config.hydraulics)  # type: ignore[arg-type]
     except (ModelError, TypeError) as exc:
@@ -109,18 +104,45 @@ def _controller(scenario: ExcavatorScenario, plant: ExcavatorPlant,
     return JoystickCascade(joystick, loop, scenario.period)
 
 
+UNITS = ChannelUnits(
+    inputs={"u_boom": "-", "u_stick": "-", "u_bucket": "-"},  # normalised PWM
+    sensors={"s_boom": "m", "s_stick": "m", "s_bucket": "m"},
+    tracked={"vx": "m/s", "vz": "m/s", "omega": "rad/s"},
+    truth={"disturbance": ("N", "N"), "cylinder_velocity": ("m/s",) * 3, "spool": ("-",) * 3,
+           "flow": ("L/min",) * 3, "pressure": ("bar",) * 4, "force": ("N",) * 3,
+           "tip": ("m", "m", "rad"), "constraint": ("m",)},
+    diagnostics={"setpoint": ("m/s",) * 3, "velocity": ("m/s",) * 3,
+                 "joystick_status": ("-",), "delta_hat": ("m/s²",) * 3, "w": ("m/s",) * 3})
+
 VIEWS = (
-    View("Bucket velocity vs joystick", ("tracked", "desired", "input")),
-    View("Cylinder velocity: set point, measured, true",
-         ("controller/setpoint", "controller/velocity", "truth/cylinder_velocity")),
-    View("PWM command and spool", ("control", "truth/spool")),
-    View("Tip path vs commanded", ("path/tip", "path/commanded")),
-    View("Path error", ("path/error",)),
-    View("Flows [L/min]", ("truth/flow",)),
-    View("Pressures [bar]", ("truth/pressure",)),
-    View("External force and δ̂", ("truth/disturbance", "controller/delta_hat")),
+    View("Bucket tip velocity vs joystick", ("tracked", "desired", "input"), "m/s"),
+    View("Bucket angular rate vs joystick", ("tracked", "desired", "input"), "rad/s"),
+    View("Cylinder velocity: set point, measured, true, Γ(u) asked",
+         ("controller/setpoint", "controller/velocity", "truth/cylinder_velocity",
+          "controller/w"), "m/s"),
+    View("PWM command and spool", ("control", "truth/spool"), "-"),
+    View("Tip path vs commanded", ("path/tip", "path/commanded"), "m"),
+    View("Path error", ("path/error",), "m", "mm"),
+    View("Bucket angle drift", ("path/error",), "rad"),
+    View("Flows into the cylinders", ("truth/flow",), "L/min"),
+    View("Supply and load pressures", ("truth/pressure",), "bar"),
+    View("External force at the tip", ("truth/disturbance",), "N"),
+    View("δ̂: the cylinder acceleration Γ missed", ("controller/delta_hat",), "m/s²"),
+    View("Tracking error, tip velocity", ("error",), "m/s", figure=False),
+    View("Tracking error, angular rate", ("error",), "rad/s", figure=False),
+    View("Cylinder strokes", ("measured",), "m", figure=False),
+    View("Cylinder forces", ("truth/force",), "N", figure=False),
+    View("Bucket tip position", ("truth/tip",), "m", figure=False),
+    View("Bucket angle", ("truth/tip",), "rad", figure=False),
+    View("Loop-closure violation", ("truth/constraint",), "m", figure=False),
+    View("Joystick layer status (1 damped, 2 scaled, 4 stroke end)",
+         ("controller/joystick_status",), "-", figure=False),
 )
 
-SPEC = MachineSpec(kind="excavator", scenario=ExcavatorScenario, build=build,
+SPEC = MachineSpec(kind="excavator", scenario=ExcavatorScenario, build=build, units=UNITS,
+                   error_scales={"vx": 0.005, "vz": 0.005, "omega": 0.05},
+                   error_norms={"tip_speed": ("vx", "vz")},
+                   headline=("peak_error_tip_speed", "peak_error_omega",
+                             "peak_levelling_error"),
                    batch_keys=("plant.payload_mass", "plant.q0", "plant.hydraulics"),
                    views=VIEWS, metric_units=METRIC_UNITS, analyse=excavator_analysis)

@@ -32,9 +32,9 @@ def excavator_analysis(trajectory: Trajectory, reference: LinearReference
     tip, desired = trajectory["truth/tip"], trajectory["desired"]
     commanded = tip[0] + np.vstack([np.zeros((1, 3)), np.cumsum(desired[:-1], axis=0) * T])
     path = tip - commanded
-    series = {"path/tip": Series(("x", "z"), tip[:, :2]),
-              "path/commanded": Series(("x", "z"), commanded[:, :2]),
-              "path/error": Series(("x", "z", "phi"), path)}
+    series = {"path/tip": Series(("x", "z"), tip[:, :2], ("m", "m")),
+              "path/commanded": Series(("x", "z"), commanded[:, :2], ("m", "m")),
+              "path/error": Series(("x", "z", "phi"), path, ("m", "m", "rad"))}
     out = {
         "peak_path_error": float(np.max(np.hypot(path[:, 0], path[:, 1]))),
         "peak_levelling_error": float(np.max(np.abs(path[:, 1]))),

@@ -2,19 +2,27 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator
 
 from dtdc_twin.config import (
     FirstOrderReferenceConfig,
     FloatOrList,
-    PositiveFloat,
+    Kilograms,
+    KeyedError,
+    MetresPerSecond,
+    PositiveMetres,
+    PositiveSeconds,
+    Radians,
     ScenarioBase,
     Strict,
     all_positive,
+    quantity,
 )
+from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
 from dtdc_twin.signals import Signal
+from dtdc_twin.units import UnitError, to_si
 
 
 class TipForceConfig(Strict):
@@ -29,16 +37,62 @@ class ExcavatorPlantConfig(Strict):
 
     payload_mass [kg] in the bucket; q0 hinge angles [rad] (None: the `home` keyframe);
     hydraulics: overrides of `HydraulicParams` fields (pump_flow [m³/s], relief_pressure
-    [Pa], dead_zone (3,), servo_time_constant [s], …); hydraulic_substeps: hydraulic updates
-    per control period; load_time_constant: pressure build-up lag [s]."""
+    [Pa], dead_zone (3,), servo_time_constant [s], …), each in its SI unit
+    (`HydraulicParams.UNITS`) or written with a unit (``10 bar``, ``0.5 L/min``), inside
+    its `HydraulicParams.PLAUSIBLE` range; hydraulic_substeps: hydraulic updates per
+    control period; load_time_constant: pressure build-up lag [s]."""
 
     kind: Literal["excavator"]
-    payload_mass: Annotated[float, Field(ge=0.0, le=2.0)] = 0.0
-    q0: tuple[float, float, float] | None = None
+    payload_mass: Annotated[Kilograms, Field(ge=0.0, le=2.0)] = 0.0
+    q0: tuple[Radians, Radians, Radians] | None = None
     hydraulics: dict[str, float | tuple[float, ...]] = Field(default_factory=dict)
     hydraulic_substeps: Annotated[int, Field(ge=1)] = 4
-    load_time_constant: PositiveFloat = 0.05
+    load_time_constant: PositiveSeconds = 0.05
     tip_force: TipForceConfig | None = None
+
+    @field_validator("hydraulics", mode="before")
+    @classmethod
+    def _hydraulics_in_si(cls, raw: Any) -> Any:
+        return hydraulics_in_si(raw) if isinstance(raw, dict) else raw
+
+
+def hydraulics_in_si(raw: dict[str, Any]) -> dict[str, Any]:
+    """`plant.hydraulics` overrides as SI numbers: known keys only, each value of its
+    field's dimension (`HydraulicParams.UNITS`), inside its plausible range, the shape of
+    its default (3 values for the per-valve ``dead_zone``)."""
+    defaults = HydraulicParams()
+    known = sorted(HydraulicParams.UNITS)
+    out: dict[str, Any] = {}
+    for name, value in raw.items():
+        key = f"plant.hydraulics.{name}"
+        if name not in HydraulicParams.UNITS:
+            raise KeyedError(key, f"unknown key in plant.hydraulics (allowed: {', '.join(known)})")
+        unit, default = HydraulicParams.UNITS[name], getattr(defaults, name)
+        if isinstance(default, tuple):
+            if not isinstance(value, list | tuple) or len(value) != len(default):
+                raise KeyedError(key, f"must be {len(default)} values (boom, stick, bucket), "
+                                 f"got {value!r}")
+            out[name] = tuple(_plausible(key, name, v, unit) for v in value)
+        else:
+            out[name] = _plausible(key, name, value, unit)
+    return out
+
+
+def _plausible(key: str, name: str, value: Any, unit: str) -> float:
+    try:
+        number = to_si(value, unit)
+    except UnitError as exc:
+        raise KeyedError(key, str(exc)) from None
+    if not isinstance(number, int | float):
+        raise KeyedError(key, f"must be a number in {unit} or a string with a unit, "
+                         f"got {value!r}")
+    low, high = HydraulicParams.PLAUSIBLE[name]
+    if not low <= number <= high:
+        hint = "" if isinstance(value, str) else " (plain numbers are in SI: write the " \
+            "unit, e.g. '10 bar', '0.5 L/min', '16 mm')"
+        raise KeyedError(key, f"{number:g} {unit} is outside the plausible range "
+                         f"{low:g} … {high:g} {unit}{hint}")
+    return float(number)
 
 
 class CylinderTDCConfig(Strict):
@@ -49,13 +103,17 @@ class CylinderTDCConfig(Strict):
     characteristic: str | None = None
 
 
+_ValveKp = quantity("s/m")
+_ValveKi = quantity("1/m")
+
+
 class ValvePIConfig(Strict):
     """Baseline: Γ⁻¹ feed-forward plus PI on each cylinder's velocity error;
     kp [1/(m/s)], ki [1/m] (kp = ki = 0: feed-forward alone)."""
 
     kind: Literal["valve_pi"]
-    kp: FloatOrList = 0.0
-    ki: FloatOrList = 0.0
+    kp: _ValveKp | tuple[_ValveKp, ...] = 0.0
+    ki: _ValveKi | tuple[_ValveKi, ...] = 0.0
     feedforward: bool = True
     characteristic: str | None = None
 
@@ -64,10 +122,10 @@ class JoystickConfig(Strict):
     """The inverse-Jacobian joystick layer (eq 18): speed limit per cylinder [m/s],
     slow-down distance before a stroke end [m], damping threshold and maximum [m]."""
 
-    max_cylinder_speed: FloatOrList = 0.035
-    end_margin: PositiveFloat = 0.005
-    sigma_threshold: PositiveFloat = 0.03
-    max_damping: PositiveFloat = 0.03
+    max_cylinder_speed: MetresPerSecond | tuple[MetresPerSecond, ...] = 0.035
+    end_margin: PositiveMetres = 0.005
+    sigma_threshold: PositiveMetres = 0.03
+    max_damping: PositiveMetres = 0.03
 
     @field_validator("max_cylinder_speed")
     @classmethod

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -67,7 +67,23 @@ class HydraulicParams:
         |s| ≈ 0.55–0.65 for 2.5–5 bar and meters over the rest of the stroke (n = 1: ≈ 0.8).
       oil_density: ρ [kg/m³], ISO VG 32 mineral oil.
       bore: piston diameter [m]. rod: rod diameter [m].
+
+    `UNITS` gives each field's SI unit (scenario overrides may be written in any unit of its
+    dimension); `PLAUSIBLE` the range a scenario may set it to, in that unit, wide around
+    any small or full-size machine: a number outside is most likely in another unit.
     """
+
+    UNITS: ClassVar[dict[str, str]] = {
+        "pump_flow": "m³/s", "relief_pressure": "Pa", "dead_zone": "-",
+        "servo_time_constant": "s", "servo_rate_limit": "1/s", "discharge_coefficient": "-",
+        "metering_area": "m²", "bypass_area": "m²", "bypass_exponent": "-",
+        "oil_density": "kg/m³", "bore": "m", "rod": "m"}
+    PLAUSIBLE: ClassVar[dict[str, tuple[float, float]]] = {
+        "pump_flow": (1e-8, 1e-2), "relief_pressure": (1e4, 1e8), "dead_zone": (0.0, 1.0),
+        "servo_time_constant": (1e-4, 10.0), "servo_rate_limit": (0.1, 1e4),
+        "discharge_coefficient": (0.1, 1.0), "metering_area": (1e-9, 1e-2),
+        "bypass_area": (1e-9, 1e-2), "bypass_exponent": (0.1, 10.0),
+        "oil_density": (500.0, 1500.0), "bore": (1e-3, 1.0), "rod": (5e-4, 1.0)}
 
     pump_flow: float = 0.5e-3 / 60.0
     relief_pressure: float = 10e5

@@ -11,7 +11,7 @@ from dtdc_twin.config import ScenarioBase
 from dtdc_twin.controllers.base import ControlAffineModel
 from dtdc_twin.machines.first_order.config import FirstOrderScenario
 from dtdc_twin.machines.first_order.plant import FirstOrderPlant
-from dtdc_twin.machines.spec import MachineSpec
+from dtdc_twin.machines.spec import ChannelUnits, MachineSpec, View
 from dtdc_twin.plant import Vector
 from dtdc_twin.simulation import Parts
 
@@ -45,5 +45,18 @@ def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
     return Parts(plant, controller, reference)
 
 
-SPEC = MachineSpec(kind="first_order", scenario=FirstOrderScenario, build=build,
-                   batch_keys=("plant.x0",))
+#: x is dimensionless, so u, d, h = cos x + d and δ̂ are in 1/s.
+UNITS = ChannelUnits(inputs={"u": "1/s"}, sensors={"x": "-"}, tracked={"x": "-"},
+                     truth={"disturbance": ("1/s", "1/s")}, diagnostics={"delta_hat": ("1/s",)})
+
+VIEWS = (
+    View("State vs desired", ("tracked", "desired", "measured", "input"), "-"),
+    View("Tracking error", ("error",), "-"),
+    View("Control", ("control",), "1/s"),
+    View("Disturbance and its estimate", ("truth/disturbance", "controller/delta_hat"), "1/s"),
+)
+
+SPEC = MachineSpec(kind="first_order", scenario=FirstOrderScenario, build=build, units=UNITS,
+                   error_scales={"x": 0.01},
+                   headline=("peak_error_after_x", "peak_error_x", "final_error_x"),
+                   batch_keys=("plant.x0",), views=VIEWS)

@@ -11,8 +11,9 @@ from dtdc_twin.config import (
     DiscreteTDCConfig,
     FirstOrderReferenceConfig,
     KeyedError,
+    Dimensionless,
     NaiveTDCConfig,
-    PositiveFloat,
+    PositiveSeconds,
     ScenarioBase,
     Strict,
 )
@@ -20,12 +21,13 @@ from dtdc_twin.signals import Signal
 
 
 class FirstOrderPlantConfig(Strict):
-    """The plant: x0 the initial state, d(t) the disturbance, the RK4 step bound [s]."""
+    """The plant: x0 the initial state [-], d(t) the disturbance [1/s], the RK4 step bound
+    [s]."""
 
     kind: Literal["first_order"]
-    x0: float = 0.0
+    x0: Dimensionless = 0.0
     disturbance: Signal | None = None
-    max_step: PositiveFloat = 5e-3
+    max_step: PositiveSeconds = 5e-3
 
 
 FirstOrderController = Annotated[DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig,

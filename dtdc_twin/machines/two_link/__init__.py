@@ -10,7 +10,7 @@ from dtdc_twin import building
 from dtdc_twin.config import ScenarioBase
 from dtdc_twin.controllers.base import Controller
 from dtdc_twin.errors import ScenarioError
-from dtdc_twin.machines.spec import MachineSpec
+from dtdc_twin.machines.spec import ChannelUnits, MachineSpec, View
 from dtdc_twin.machines.two_link.baselines import ComputedTorque, JointPID
 from dtdc_twin.machines.two_link.config import ComputedTorqueConfig, PIDConfig, TwoLinkScenario
 from dtdc_twin.machines.two_link.design import manipulator_design_model
@@ -60,5 +60,29 @@ def _controller(scenario: TwoLinkScenario, arm: PointMassArm, plant: TwoLinkArmP
                         source)
 
 
-SPEC = MachineSpec(kind="two_link_arm", scenario=TwoLinkScenario, build=build,
-                   batch_keys=("plant.payload_mass", "plant.payload_changes", "plant.q0"))
+UNITS = ChannelUnits(
+    inputs={"tau1": "N·m", "tau2": "N·m"}, sensors={"q1": "rad", "q2": "rad"},
+    tracked={"q1": "rad", "q2": "rad"},
+    truth={"disturbance": ("rad/s²", "rad/s²"), "rates": ("rad/s", "rad/s"),
+           "torque": ("N·m", "N·m"), "payload": ("m", "m", "kg")},
+    # δ̂ of the state (q, q̇): its rows are of q̇ [rad/s] and of q̈ [rad/s²]
+    diagnostics={"delta_hat": ("rad/s", "rad/s", "rad/s²", "rad/s²")})
+
+VIEWS = (
+    View("Joint angles vs desired", ("tracked", "desired", "measured", "input"), "rad"),
+    View("Tracking error", ("error",), "rad"),
+    View("Joint torques", ("control", "truth/torque"), "N·m"),
+    View("Lumped unknown δ₂ and its estimate δ̂", ("truth/disturbance", "controller/delta_hat"),
+         "rad/s²"),
+    View("Joint rates", ("truth/rates",), "rad/s", figure=False),
+    View("δ̂, rows of the angles", ("controller/delta_hat",), "rad/s", figure=False),
+    View("Payload position", ("truth/payload",), "m", figure=False),
+    View("Payload mass", ("truth/payload",), "kg", figure=False),
+)
+
+SPEC = MachineSpec(kind="two_link_arm", scenario=TwoLinkScenario, build=build, units=UNITS,
+                   error_scales={"q1": 0.01, "q2": 0.01},
+                   headline=("peak_error_q1", "peak_error_q2", "peak_error_after_q1",
+                             "peak_error_after_q2"),
+                   batch_keys=("plant.payload_mass", "plant.payload_changes", "plant.q0"),
+                   views=VIEWS)

@@ -2,27 +2,35 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
 from dtdc_twin.config import (
     DiscreteTDCConfig,
-    FloatOrList,
+    Kilograms,
     KeyedError,
-    NonNegativeFloat,
+    NonNegativeSeconds,
+    Radians,
     ScenarioBase,
     SecondOrderReferenceConfig,
     Strict,
+    quantity,
 )
 
-PayloadMass = Annotated[float, Field(ge=0.0, le=5000.0)]
+PayloadMass = Annotated[Kilograms, Field(ge=0.0, le=5000.0)]
+
+
+def _gain(unit: str) -> Any:
+    """A gain in `unit`, scalar or one per joint."""
+    one = quantity(unit)
+    return one | tuple[one, ...]  # type: ignore[operator]
 
 
 class PayloadChange(Strict):
     """At `time` [s] the payload becomes `mass` [kg] (picked up or dropped)."""
 
-    time: NonNegativeFloat
+    time: NonNegativeSeconds
     mass: PayloadMass
 
 
@@ -33,7 +41,7 @@ class TwoLinkPlantConfig(Strict):
     kind: Literal["two_link_arm"]
     payload_mass: PayloadMass = 0.0
     payload_changes: tuple[PayloadChange, ...] = ()
-    q0: tuple[float, float] | None = None
+    q0: tuple[Radians, Radians] | None = None
 
 
 class PIDConfig(Strict):
@@ -42,9 +50,9 @@ class PIDConfig(Strict):
     kp [N·m/rad], ki [N·m/(rad·s)], kd [N·m·s/rad], scalar or per joint."""
 
     kind: Literal["pid"]
-    kp: FloatOrList
-    ki: FloatOrList = 0.0
-    kd: FloatOrList = 0.0
+    kp: _gain("N·m/rad")
+    ki: _gain("N·m/(rad·s)") = 0.0
+    kd: _gain("N·m·s/rad") = 0.0
     gravity_feedforward: bool = True
 
 
@@ -52,8 +60,8 @@ class ComputedTorqueConfig(Strict):
     """Computed torque with the point-mass model, no δ estimate. kp [1/s²], kd [1/s]."""
 
     kind: Literal["computed_torque"]
-    kp: FloatOrList
-    kd: FloatOrList
+    kp: _gain("1/s²")
+    kd: _gain("1/s")
 
 
 TwoLinkController = Annotated[DiscreteTDCConfig | PIDConfig | ComputedTorqueConfig,

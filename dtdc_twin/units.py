@@ -1,0 +1,155 @@
+"""Units: every number of the package is in SI, and says which unit it is in.
+
+Unit strings are what the package prints and stores (``"m/s"``, ``"rad/s²"``, ``"N·m"``,
+``"m³/s"``; ``"-"`` for a dimensionless number). A scenario value may be written with a
+unit (``period: 20 ms``, ``relief_pressure: 10 bar``, ``pump_flow: 0.5 L/min``): the types
+below parse it with pint and convert it to the field's SI unit; a plain number is already in
+that unit. pint is imported only when a value with a unit is parsed or a unit converted for
+display (it costs about 0.5 s).
+
+The scenario types are ``Annotated[float, …]`` with a `Unit` marker in their metadata, so that
+the unit of any scenario key can be read back (`dtdc_twin.config.unit_of`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import TYPE_CHECKING, Annotated, Any
+
+from pydantic import BeforeValidator, Field
+
+if TYPE_CHECKING:
+    import pint
+
+#: The unit of a dimensionless number (a normalised command, a ratio, a count of nothing).
+DIMENSIONLESS = "-"
+
+#: What a quantity of each SI unit is called, and an example written with another unit.
+_KINDS: dict[str, tuple[str, str]] = {
+    "s": ("a time", "20 ms"),
+    "1/s": ("a rate", "11 1/s"),
+    "Hz": ("a frequency", "2 Hz"),
+    "kg": ("a mass", "200 g"),
+    "m": ("a length", "16 mm"),
+    "m²": ("an area", "1.2 mm²"),
+    "rad": ("an angle", "30 deg"),
+    "m/s": ("a velocity", "35 mm/s"),
+    "rad/s": ("an angular velocity", "90 deg/s"),
+    "N": ("a force", "10 N"),
+    "Pa": ("a pressure", "10 bar"),
+    "m³/s": ("a volume flow", "0.5 L/min"),
+    "kg/m³": ("a density", "0.87 g/cm³"),
+    DIMENSIONLESS: ("a dimensionless number", "20 %"),
+}
+
+
+class UnitError(ValueError):
+    """A value with a unit that cannot be read as the quantity expected."""
+
+
+class Unit(str):
+    """Metadata marker of an annotated scenario type: the SI unit of its values."""
+
+    __slots__ = ()
+
+
+@functools.cache
+def registry() -> pint.UnitRegistry:
+    """The one pint registry (imported and built on first use)."""
+    import pint
+
+    return pint.UnitRegistry()
+
+
+def _pint(unit: str) -> str:
+    return "dimensionless" if unit == DIMENSIONLESS else unit
+
+
+def describe(unit: str) -> str:
+    """``a pressure as a number in Pa or with a unit (e.g. '10 bar')``, for messages."""
+    kind, example = _KINDS.get(unit, (f"a quantity of {unit}", f"1 {unit}"))
+    return f"{kind} as a number in {unit} or with a unit (e.g. '{example}')"
+
+
+def to_si(value: Any, unit: str) -> float:
+    """A number (already in `unit`; also as a string, as PyYAML reads ``1e-6``) or a string
+    with a unit, as a float in `unit`.
+
+    Raises:
+      UnitError: the string is not a number with a unit of `unit`'s dimension (or is not
+        finite), or the value is a bool.
+    """
+    if isinstance(value, bool):
+        raise UnitError(f"must be {describe(unit)}, got {value}")
+    if not isinstance(value, str):
+        return value  # numbers (and what pydantic reports itself) pass through
+    try:  # a plain number: PyYAML reads 1e-6 (no dot) as a string
+        number = float(value)
+    except ValueError:
+        pass
+    else:
+        if not math.isfinite(number):
+            raise UnitError(f"{value!r} is not finite: expected {describe(unit)}")
+        return number
+    import pint
+
+    try:
+        quantity = registry().Quantity(value.strip())
+        magnitude = float(quantity.to(_pint(unit)).magnitude)
+    except pint.DimensionalityError:
+        got = "has no unit" if quantity.dimensionless else f"is in {quantity.units:~P}"
+        raise UnitError(f"{value!r} {got}: expected {describe(unit)}") from None
+    except (pint.UndefinedUnitError, pint.errors.DefinitionSyntaxError, AttributeError,
+            TypeError, ValueError, SyntaxError) as exc:
+        what = f"unknown unit {exc.args[0]!r}" if isinstance(exc, pint.UndefinedUnitError) \
+            and exc.args else "not a number with a unit"
+        raise UnitError(f"{value!r}: {what}: expected {describe(unit)}") from None
+    if not math.isfinite(magnitude):
+        raise UnitError(f"{value!r} is not finite: expected {describe(unit)}")
+    return magnitude
+
+
+def factor(unit: str, display: str) -> float:
+    """What a value in `unit` is multiplied by to be in `display` (1e-5 from Pa to bar)."""
+    if unit == display:
+        return 1.0
+    return float(registry().Quantity(1.0, _pint(unit)).to(_pint(display)).magnitude)
+
+
+def label(unit: str) -> str:
+    """``[m/s]``: a unit as printed after a name."""
+    return f"[{unit}]"
+
+
+def quantity(unit: str, **constraints: Any) -> Any:
+    """The annotated pydantic type of a finite float in SI `unit` that may be written with
+    a unit; `constraints` are `pydantic.Field` bounds (``gt=0``) in `unit`."""
+    return Annotated[float, BeforeValidator(functools.partial(to_si, unit=unit)),
+                     Field(allow_inf_nan=False, **constraints), Unit(unit)]
+
+
+def unit_in(metadata: Any) -> str | None:
+    """The `Unit` among an annotation's or a field's metadata, if any."""
+    return next((m for m in metadata if isinstance(m, Unit)), None)
+
+
+# --- one type per dimension ---------------------------------------------------------------
+
+Seconds = quantity("s")
+PositiveSeconds = quantity("s", gt=0.0)
+NonNegativeSeconds = quantity("s", ge=0.0)
+PerSecond = quantity("1/s")
+Hertz = quantity("Hz", gt=0.0)
+Kilograms = quantity("kg")
+Metres = quantity("m")
+PositiveMetres = quantity("m", gt=0.0)
+Radians = quantity("rad")
+MetresPerSecond = quantity("m/s")
+RadiansPerSecond = quantity("rad/s")
+Newtons = quantity("N")
+Pascals = quantity("Pa")
+CubicMetresPerSecond = quantity("m³/s")
+SquareMetres = quantity("m²")
+KilogramsPerCubicMetre = quantity("kg/m³")
+Dimensionless = quantity(DIMENSIONLESS)
