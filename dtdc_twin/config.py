@@ -41,7 +41,7 @@ from dtdc_twin.units import (
     RadiansPerSecond,
     Seconds,
     SquareMetres,
-    quantity,
+    Unit,
     unit_in,
 )
 
@@ -49,7 +49,7 @@ __all__ = [  # the types of every dimension, used by every section
     "CubicMetresPerSecond", "Dimensionless", "Hertz", "Kilograms", "KilogramsPerCubicMetre",
     "Metres", "MetresPerSecond", "Newtons", "NonNegativeSeconds", "Pascals", "PerSecond",
     "PositiveMetres", "PositiveSeconds", "Radians", "RadiansPerSecond", "Seconds",
-    "SquareMetres", "quantity"]
+    "SquareMetres", "Unit"]
 
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]

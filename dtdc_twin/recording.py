@@ -79,7 +79,7 @@ def blueprint(trajectory: Trajectory, views: Sequence[View],
     there is one."""
     plots = []
     for panel in panels(views, trajectory.series):
-        overrides = {}
+        overrides: dict[Any, Any] = {}
         for name, channels in panel.channels.items():
             size = len(trajectory.series[name].channels)
             if len(channels) < size:

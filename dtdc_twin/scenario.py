@@ -20,6 +20,7 @@ from dtdc_twin import machines
 from dtdc_twin.config import ScenarioBase, origin
 from dtdc_twin.config_errors import describe, names
 from dtdc_twin.errors import ScenarioError
+from dtdc_twin.units import UnitError
 
 #: Any machine's scenario (each machine's type subclasses it).
 Scenario = ScenarioBase
@@ -69,7 +70,10 @@ def validate(raw: Mapping[str, Any], source: str,
     try:
         scenario = cls.model_validate(raw)
     except ValidationError as exc:
-        error = exc.errors(include_url=False)[0]
+        errors = exc.errors(include_url=False)
+        # a wrong unit says more than the other alternatives of a union that failed with it
+        error = next((e for e in errors if isinstance((e.get("ctx") or {}).get("error"),
+                                                      UnitError)), errors[0])
         key, message = describe(error, raw, cls)
         raise ScenarioError(origin(overridden, key, source), key, message) from None
     scenario._overrides = overridden

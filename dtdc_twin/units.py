@@ -17,7 +17,8 @@ import functools
 import math
 from typing import TYPE_CHECKING, Annotated, Any
 
-from pydantic import BeforeValidator, Field
+from pydantic import Field, GetCoreSchemaHandler
+from pydantic_core import core_schema
 
 if TYPE_CHECKING:
     import pint
@@ -49,9 +50,15 @@ class UnitError(ValueError):
 
 
 class Unit(str):
-    """Metadata marker of an annotated scenario type: the SI unit of its values."""
+    """Metadata of an annotated scenario type, ``Annotated[float, Unit("Pa")]``: the SI unit
+    of its values; pydantic converts a string with a unit to it first (`to_si`)."""
 
     __slots__ = ()
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: GetCoreSchemaHandler
+                                     ) -> core_schema.CoreSchema:
+        return core_schema.no_info_before_validator_function(
+            functools.partial(to_si, unit=str(self)), handler(source))
 
 
 @functools.cache
@@ -68,7 +75,9 @@ def _pint(unit: str) -> str:
 
 def describe(unit: str) -> str:
     """``a pressure as a number in Pa or with a unit (e.g. '10 bar')``, for messages."""
-    kind, example = _KINDS.get(unit, (f"a quantity of {unit}", f"1 {unit}"))
+    if unit not in _KINDS:
+        return f"a number in {unit} or a value with a unit of its dimension"
+    kind, example = _KINDS[unit]
     return f"{kind} as a number in {unit} or with a unit (e.g. '{example}')"
 
 
@@ -95,10 +104,10 @@ def to_si(value: Any, unit: str) -> float:
     import pint
 
     try:
-        quantity = registry().Quantity(value.strip())
-        magnitude = float(quantity.to(_pint(unit)).magnitude)
+        parsed: Any = registry().Quantity(value.strip())
+        magnitude = float(parsed.to(_pint(unit)).magnitude)
     except pint.DimensionalityError:
-        got = "has no unit" if quantity.dimensionless else f"is in {quantity.units:~P}"
+        got = "has no unit" if parsed.dimensionless else f"is in {parsed.units:~P}"
         raise UnitError(f"{value!r} {got}: expected {describe(unit)}") from None
     except (pint.UndefinedUnitError, pint.errors.DefinitionSyntaxError, AttributeError,
             TypeError, ValueError, SyntaxError) as exc:
@@ -122,13 +131,6 @@ def label(unit: str) -> str:
     return f"[{unit}]"
 
 
-def quantity(unit: str, **constraints: Any) -> Any:
-    """The annotated pydantic type of a finite float in SI `unit` that may be written with
-    a unit; `constraints` are `pydantic.Field` bounds (``gt=0``) in `unit`."""
-    return Annotated[float, BeforeValidator(functools.partial(to_si, unit=unit)),
-                     Field(allow_inf_nan=False, **constraints), Unit(unit)]
-
-
 def unit_in(metadata: Any) -> str | None:
     """The `Unit` among an annotation's or a field's metadata, if any."""
     return next((m for m in metadata if isinstance(m, Unit)), None)
@@ -136,20 +138,20 @@ def unit_in(metadata: Any) -> str | None:
 
 # --- one type per dimension ---------------------------------------------------------------
 
-Seconds = quantity("s")
-PositiveSeconds = quantity("s", gt=0.0)
-NonNegativeSeconds = quantity("s", ge=0.0)
-PerSecond = quantity("1/s")
-Hertz = quantity("Hz", gt=0.0)
-Kilograms = quantity("kg")
-Metres = quantity("m")
-PositiveMetres = quantity("m", gt=0.0)
-Radians = quantity("rad")
-MetresPerSecond = quantity("m/s")
-RadiansPerSecond = quantity("rad/s")
-Newtons = quantity("N")
-Pascals = quantity("Pa")
-CubicMetresPerSecond = quantity("m³/s")
-SquareMetres = quantity("m²")
-KilogramsPerCubicMetre = quantity("kg/m³")
-Dimensionless = quantity(DIMENSIONLESS)
+Seconds = Annotated[float, Unit("s")]
+PositiveSeconds = Annotated[float, Unit("s"), Field(gt=0.0)]
+NonNegativeSeconds = Annotated[float, Unit("s"), Field(ge=0.0)]
+PerSecond = Annotated[float, Unit("1/s")]
+Hertz = Annotated[float, Unit("Hz"), Field(gt=0.0)]
+Kilograms = Annotated[float, Unit("kg")]
+Metres = Annotated[float, Unit("m")]
+PositiveMetres = Annotated[float, Unit("m"), Field(gt=0.0)]
+Radians = Annotated[float, Unit("rad")]
+MetresPerSecond = Annotated[float, Unit("m/s")]
+RadiansPerSecond = Annotated[float, Unit("rad/s")]
+Newtons = Annotated[float, Unit("N")]
+Pascals = Annotated[float, Unit("Pa")]
+CubicMetresPerSecond = Annotated[float, Unit("m³/s")]
+SquareMetres = Annotated[float, Unit("m²")]
+KilogramsPerCubicMetre = Annotated[float, Unit("kg/m³")]
+Dimensionless = Annotated[float, Unit(DIMENSIONLESS)]

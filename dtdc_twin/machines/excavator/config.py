@@ -9,16 +9,16 @@ from pydantic import Field, field_validator
 from dtdc_twin.config import (
     FirstOrderReferenceConfig,
     FloatOrList,
-    Kilograms,
     KeyedError,
+    Kilograms,
     MetresPerSecond,
     PositiveMetres,
     PositiveSeconds,
     Radians,
     ScenarioBase,
     Strict,
+    Unit,
     all_positive,
-    quantity,
 )
 from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
 from dtdc_twin.signals import Signal
@@ -103,8 +103,8 @@ class CylinderTDCConfig(Strict):
     characteristic: str | None = None
 
 
-_ValveKp = quantity("s/m")
-_ValveKi = quantity("1/m")
+_ValveKp = Annotated[float, Unit("s/m")]
+_ValveKi = Annotated[float, Unit("1/m")]
 
 
 class ValvePIConfig(Strict):

@@ -8,10 +8,10 @@ from pydantic import Field, model_validator
 
 from dtdc_twin.config import (
     ContinuousTDCConfig,
+    Dimensionless,
     DiscreteTDCConfig,
     FirstOrderReferenceConfig,
     KeyedError,
-    Dimensionless,
     NaiveTDCConfig,
     PositiveSeconds,
     ScenarioBase,

@@ -2,29 +2,29 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
 from dtdc_twin.config import (
     DiscreteTDCConfig,
-    Kilograms,
     KeyedError,
+    Kilograms,
     NonNegativeSeconds,
     Radians,
     ScenarioBase,
     SecondOrderReferenceConfig,
     Strict,
-    quantity,
+    Unit,
 )
 
 PayloadMass = Annotated[Kilograms, Field(ge=0.0, le=5000.0)]
 
-
-def _gain(unit: str) -> Any:
-    """A gain in `unit`, scalar or one per joint."""
-    one = quantity(unit)
-    return one | tuple[one, ...]  # type: ignore[operator]
+_Kp = Annotated[float, Unit("N·m/rad")]
+_Ki = Annotated[float, Unit("N·m/(rad·s)")]
+_Kd = Annotated[float, Unit("N·m·s/rad")]
+_PerSecondSquared = Annotated[float, Unit("1/s²")]
+_PerSecond = Annotated[float, Unit("1/s")]
 
 
 class PayloadChange(Strict):
@@ -50,9 +50,9 @@ class PIDConfig(Strict):
     kp [N·m/rad], ki [N·m/(rad·s)], kd [N·m·s/rad], scalar or per joint."""
 
     kind: Literal["pid"]
-    kp: _gain("N·m/rad")
-    ki: _gain("N·m/(rad·s)") = 0.0
-    kd: _gain("N·m·s/rad") = 0.0
+    kp: _Kp | tuple[_Kp, ...]
+    ki: _Ki | tuple[_Ki, ...] = 0.0
+    kd: _Kd | tuple[_Kd, ...] = 0.0
     gravity_feedforward: bool = True
 
 
@@ -60,8 +60,8 @@ class ComputedTorqueConfig(Strict):
     """Computed torque with the point-mass model, no δ estimate. kp [1/s²], kd [1/s]."""
 
     kind: Literal["computed_torque"]
-    kp: _gain("1/s²")
-    kd: _gain("1/s")
+    kp: _PerSecondSquared | tuple[_PerSecondSquared, ...]
+    kd: _PerSecond | tuple[_PerSecond, ...]
 
 
 TwoLinkController = Annotated[DiscreteTDCConfig | PIDConfig | ComputedTorqueConfig,
