@@ -147,7 +147,7 @@ class SensorConfig(Strict):
 
 #: A bound on the tracking error: one number, the same in each tracked channel's SI unit, or
 #: one per channel (channel → a number in its unit, or a string with a unit: ``"5 mm/s"``).
-ErrorBound = PositiveFloat | dict[str, PositiveFloat | str]
+ErrorBound = PositiveFloat | dict[str, float | str]
 
 
 class MetricsConfig(Strict):

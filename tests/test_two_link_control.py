@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dtdc_twin import scenario
-from dtdc_twin.assemble import assemble
+from dtdc_twin.assemble import assemble, spec_of
 from dtdc_twin.controllers.dt_tdc import DiscreteTDC, FiniteDifferenceState
 from dtdc_twin.errors import ScenarioError
 from dtdc_twin.machines.two_link.point_mass import PointMassArm
@@ -60,7 +60,9 @@ def test_dt_tdc_converges_and_holds_through_a_payload_pickup() -> None:
     assert tr.status == "converged"
     after = np.abs(tr["error"][tr.t >= 6.0]).max()
     assert 0.005 < after < 0.05  # the unknown 300 kg shows for a sample, and is absorbed
-    assert summarize(tr, sc.metrics).final_error < 0.005
+    summary = summarize(tr, sc.metrics, spec_of(sc))
+    assert summary["final_error_q1"] < 0.005 and summary["final_error_q2"] < 0.005
+    assert summary.units["final_error_q1"] == "rad"
 
 
 @pytest.mark.parametrize("period", [0.005, 0.01, 0.02, 0.05, 0.1])

@@ -7,7 +7,7 @@ description: >
   estimate absorbs it. 0.2 kg in the bucket.
 plant:
   kind: excavator
-  payload_mass: 0.2
+  payload_mass: 0.2 kg
   tip_force:
     x: {kind: piecewise, times: [0.0, 1.5, 2.5, 5.0, 5.5], values: [0.0, 0.0, 10.0, 10.0, 0.0]}
     z: {kind: piecewise, times: [0.0, 1.5, 2.5, 5.0, 5.5], values: [0.0, 0.0, 4.0, 4.0, 0.0]}
@@ -21,10 +21,10 @@ inputs:
   vx: {kind: piecewise, times: [0.0, 1.0, 1.5, 5.0, 5.5], values: [0.0, 0.0, -0.025, -0.025, 0.0]}
   vz: {kind: piecewise, times: [0.0, 1.0, 1.5, 3.0, 3.5], values: [0.0, 0.0, -0.01, -0.01, 0.0]}
   omega: {kind: piecewise, times: [0.0, 5.0, 5.3, 6.0, 6.3], values: [0.0, 0.0, 0.3, 0.3, 0.0]}
-period: 0.02
+period: 20 ms
 duration: 7.0
 metrics:
   transient: 0.0
-  tolerance: 0.002
+  tolerance: {vx: 2 mm/s, vz: 2 mm/s, omega: 0.002 rad/s}
   final_window: 0.5
-  max_abs_error: 0.5
+  max_abs_error: {vx: 0.5 m/s, vz: 0.5 m/s, omega: 0.5 rad/s}

@@ -5,7 +5,7 @@ description: >
   valves closed the bucket must not move (no sag under gravity or payload).
 plant:
   kind: excavator
-  payload_mass: 0.2
+  payload_mass: 0.2 kg
 controller:
   kind: dt_tdc
 reference:
@@ -16,10 +16,10 @@ inputs:
   vx: {kind: constant, value: 0.0}
   vz: {kind: constant, value: 0.0}
   omega: {kind: constant, value: 0.0}
-period: 0.02
+period: 20 ms
 duration: 10.0
 metrics:
   transient: 0.0
-  tolerance: 0.001
+  tolerance: {vx: 1 mm/s, vz: 1 mm/s, omega: 0.001 rad/s}
   final_window: 1.0
-  max_abs_error: 0.5
+  max_abs_error: {vx: 0.5 m/s, vz: 0.5 m/s, omega: 0.5 rad/s}

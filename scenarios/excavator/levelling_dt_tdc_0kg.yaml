@@ -8,7 +8,7 @@ description: >
   displacement sensors are measured. Empty bucket.
 plant:
   kind: excavator
-  payload_mass: 0.0
+  payload_mass: 0.0 kg
 controller:
   kind: dt_tdc
 reference:
@@ -22,10 +22,10 @@ inputs:
     values: [0.0, 0.0, 0.04, 0.04, 0.0, 0.0, -0.04, -0.04, 0.0]
   vz: {kind: constant, value: 0.0}
   omega: {kind: constant, value: 0.0}
-period: 0.02
+period: 20 ms
 duration: 9.0
 metrics:
   transient: 0.0
-  tolerance: 0.002
+  tolerance: {vx: 2 mm/s, vz: 2 mm/s, omega: 0.002 rad/s}
   final_window: 0.5
-  max_abs_error: 0.5
+  max_abs_error: {vx: 0.5 m/s, vz: 0.5 m/s, omega: 0.5 rad/s}

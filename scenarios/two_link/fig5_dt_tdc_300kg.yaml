@@ -8,7 +8,7 @@ description: >
   the stick at t = 0.5 s. Payload 300 kg.
 plant:
   kind: two_link_arm
-  payload_mass: 300.0
+  payload_mass: 300 kg
 controller:
   kind: dt_tdc
 reference:
