@@ -129,7 +129,10 @@ def test_controller_is_the_two_stage_cascade_on_strokes_only() -> None:
 @pytest.mark.parametrize(("override", "message"), [
     ("plant.hydraulics={pump_flw: 1e-5}", r"plant\.hydraulics\.pump_flw: unknown key in "
      r"plant\.hydraulics \(allowed: bore, bypass_area"),
-    ("plant.hydraulics={pump_flow: -1}", r"plant\.hydraulics: pump_flow must be positive"),
+    ("plant.hydraulics={pump_flow: -1}", r"plant\.hydraulics\.pump_flow: -1 m³/s is outside "
+     r"the plausible range 1e-08 … 0\.01 m³/s"),
+    ("plant.hydraulics={bore: 8 mm, rod: 8 mm}", r"plant\.hydraulics: rod \(0\.008 m\) must be "
+     r"thinner than the bore \(0\.008 m\)"),
     ("plant.hydraulic_substeps=3", r"--set plant\.hydraulic_substeps=3: "
      r"plant\.hydraulic_substeps: 3 updates per period must divide the 20 physics steps of "
      r"a period"),
@@ -142,9 +145,10 @@ def test_controller_is_the_two_stage_cascade_on_strokes_only() -> None:
      r"stick_cyl_slide stroke -0\.00584 m outside \[0\.0, 0\.08\] m"),
 ])
 def test_bad_excavator_input(override: str, message: str) -> None:
-    sc = scenario.load(EXCAVATOR / "levelling_dt_tdc_0kg.yaml", [override])
+    """Refused by `check`: when loading (hydraulics keys, units and ranges) or building."""
     with pytest.raises(ScenarioError, match=message):
-        assemble(sc, "levelling.yaml")
+        assemble(scenario.load(EXCAVATOR / "levelling_dt_tdc_0kg.yaml", [override]),
+                 "levelling.yaml")
 
 
 def test_controllers_of_other_machines_are_refused() -> None:
