@@ -165,12 +165,14 @@ def excavator(report: Report) -> None:
                                                "digging_dt_tdc", "digging_pi", "hold_payload")])
     _plot(report, [runs[0], others[0], others[1]], "excavator_baselines.png",
           "levelling: DT-TDC, Γ⁻¹ + PI, Γ⁻¹ alone")
-    keys = ("peak_error_tip_speed", "peak_error_omega", "peak_levelling_error",
-            "peak_path_error", "peak_bucket_angle_drift", "rms_velocity_error_boom",
-            "rms_velocity_error_stick", "rms_velocity_error_bucket", "peak_loop_violation")
-    report.table(["scenario", "tip speed error [m/s]", "angular rate error [rad/s]",
-                  "levelling [m]", "path [m]", "bucket angle [rad]", "RMS v boom [m/s]",
-                  "stick [m/s]", "bucket [m/s]", "loop violation [m]"],
+    keys = ("rms_error_tip_speed", "peak_error_tip_speed", "rms_error_omega",
+            "peak_error_omega", "peak_levelling_error", "peak_path_error",
+            "peak_bucket_angle_drift", "rms_velocity_error_boom", "rms_velocity_error_stick",
+            "rms_velocity_error_bucket", "peak_loop_violation")
+    report.table(["scenario", "tip speed error RMS [m/s]", "peak [m/s]",
+                  "angular rate error RMS [rad/s]", "peak [rad/s]", "levelling [m]", "path [m]",
+                  "bucket angle [rad]", "RMS v boom [m/s]", "stick [m/s]", "bucket [m/s]",
+                  "loop violation [m]"],
                  [(n, *(s[k] for k in keys)) for n, _, s, _ in runs + others])
     rows = sweep(scenario.load(EX / "levelling_dt_tdc_0kg.yaml"),
                  {"reference.time_constant": [0.03, 0.05, 0.08, 0.1, 0.15, 0.2]}, "report")

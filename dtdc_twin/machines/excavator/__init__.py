@@ -142,7 +142,7 @@ VIEWS = (
 SPEC = MachineSpec(kind="excavator", scenario=ExcavatorScenario, build=build, units=UNITS,
                    error_scales={"vx": 0.005, "vz": 0.005, "omega": 0.05},
                    error_norms={"tip_speed": ("vx", "vz")},
-                   headline=("peak_error_tip_speed", "peak_error_omega",
-                             "peak_levelling_error"),
+                   headline=("rms_error_tip_speed", "peak_error_tip_speed",
+                             "rms_error_omega", "peak_error_omega", "peak_levelling_error"),
                    batch_keys=("plant.payload_mass", "plant.q0", "plant.hydraulics"),
                    views=VIEWS, metric_units=METRIC_UNITS, analyse=excavator_analysis)
