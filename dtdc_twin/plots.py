@@ -86,8 +86,8 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
         members = sorted(members, key=lambda r: float(r[x_key]))
         ok = [r for r in members if not str(r["status"]).startswith(("diverged", "error"))]
         bad = [r for r in members if r not in ok]
-        label = f"{group_key} = {group}{_unit(units, group_key, ' ')}" if group_key \
-            else metric
+        unit = (units or {}).get(group_key or "")
+        label = f"{group_key} = {group}{f' {unit}' if unit else ''}" if group_key else metric
         color = colors[index % len(colors)]
         if ok:
             ax.plot([float(r[x_key]) for r in ok], [float(r[metric]) for r in ok], "o-",
@@ -158,10 +158,10 @@ def plot_characteristic(characteristic: ValveCharacteristic, path: str | Path,
     _save(fig, path)
 
 
-def _unit(units: Mapping[str, str | None] | None, key: str | None, sep: str = " ") -> str:
+def _unit(units: Mapping[str, str | None] | None, key: str | None) -> str:
     """`` [unit]`` of `key`, or "" if it has none."""
     unit = (units or {}).get(key or "")
-    return f"{sep}[{unit}]" if unit else ""
+    return f" [{unit}]" if unit else ""
 
 
 def _save(fig: Any, path: str | Path) -> None:
