@@ -15,6 +15,7 @@ an input):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -75,6 +76,7 @@ def figure_units(spec: MachineSpec) -> dict[str, str]:
 def summarize(trajectory: Trajectory, config: MetricsConfig, spec: MachineSpec) -> Summary:
     """The figures of a run of `spec`'s machine judged by `config`."""
     t, e, u = trajectory.t, trajectory["error"], trajectory["control"]
+    u = u[np.all(np.isfinite(u), axis=1)]  # a failed run has no control at its last sample
     tracked = trajectory.series["error"].channels
     norms = [np.hypot.reduce(e[:, [tracked.index(c) for c in group]], axis=1)[:, None]
              for group in spec.error_norms.values()]
@@ -93,8 +95,10 @@ def summarize(trajectory: Trajectory, config: MetricsConfig, spec: MachineSpec) 
     values = {f"{figure}_{c}": float(per_channel[figure][i])
               for i, c in enumerate(names) for figure in ERROR_FIGURES}
     inputs = trajectory.series["control"].channels
-    effort = {"control_peak": np.max(np.abs(u), axis=0),
-              "control_rms": np.sqrt(np.mean(u**2, axis=0))}
+    effort = {"control_peak": np.max(np.abs(u), axis=0) if len(u) else np.full(len(inputs),
+                                                                                  math.nan),
+              "control_rms": np.sqrt(np.mean(u**2, axis=0)) if len(u) else np.full(
+                  len(inputs), math.nan)}
     values |= {f"{figure}_{p}": float(effort[figure][i])
                for i, p in enumerate(inputs) for figure in CONTROL_FIGURES}
     values |= dict(trajectory.metrics)

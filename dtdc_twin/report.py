@@ -82,8 +82,8 @@ def first_order(report: Report) -> None:
     _plot(report, runs, "fig1_tdc.png", "Fig. 1: continuous TDC vs its naive discretization")
     runs2 = _runs([FO / "fig2_dt_tdc_T004.yaml", FO / "fig2_dt_tdc_T04.yaml"])
     _plot(report, runs2, "fig2_dt_tdc.png", "Fig. 2: DT-TDC at T = 0.04 s and 0.4 s")
-    report.table(["scenario", "status", "peak error [-]", "peak error after transient [-]",
-                  "final error [-]"],
+    report.table(["scenario", "status", "peak error [1]", "peak error after transient [1]",
+                  "final error [1]"],
                  [(n, s.status, s["peak_error_x"], s["peak_error_after_x"], s["final_error_x"])
                   for n, _, s, _ in runs + runs2])
     base = scenario.load(FO / "fig2_dt_tdc_T004.yaml", ["duration=20", "metrics.transient=5",
@@ -100,7 +100,7 @@ def first_order(report: Report) -> None:
     report.text(f"Of the {len(periods)} periods tried ({periods[0]} … {periods[-1]} s), DT-TDC "
                 f"converges at {len(converged)} (T = {', '.join(map(str, converged))} s); the "
                 f"naive discretization escapes divergence at {len(naive_ok)}.")
-    report.table(["T [s]", "law", "status", "peak error after 5 s [-]"],
+    report.table(["T [s]", "law", "status", "peak error after 5 s [1]"],
                  [(r["period"], r["controller.kind"], r["status"],
                    r.get("peak_error_after_x", "")) for r in rows])
 

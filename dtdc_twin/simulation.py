@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -22,6 +22,7 @@ from dtdc_twin.controllers.base import Controller
 from dtdc_twin.errors import DtdcError
 from dtdc_twin.plant import Plant, Vector
 from dtdc_twin.reference import LinearReference
+from dtdc_twin.rows import rows_times
 from dtdc_twin.sensors import SampledSensors
 from dtdc_twin.trajectory import Analysis, Series, Trajectory
 
@@ -42,8 +43,10 @@ class Parts:
 @dataclass(frozen=True)
 class Judge:
     """How runs end and are judged, channel by channel of the tracked quantities:
-    ``diverged`` once any channel's |e| > its `max_abs_error` (or e or u is not finite),
-    ``converged`` if every channel's |e| ≤ its `tolerance` over the last `final_window` [s].
+    ``diverged`` once any channel's |e| > its `max_abs_error` (or e is not finite),
+    ``failed`` once the controller raises or returns a control of the wrong shape or not
+    finite, ``converged`` if every channel's |e| ≤ its `tolerance` over the last
+    `final_window` [s].
 
     `max_abs_error` and `tolerance` are in each channel's unit: (m,) arrays, or one number
     for every channel."""
@@ -67,6 +70,11 @@ class Simulation:
       judge: the stop rule and the convergence test.
       analyse: the machine's own metrics of a finished run, or None.
       units: the unit of every channel, given to the trajectories' series, or None.
+      controller_name: names the controller in the status of a run it failed (default:
+        its class name).
+      single: i → the simulation of run i alone, or None. When the controller fails in a
+        batch (it raised, or returned the wrong shape), no run can be blamed, so
+        `run_batch` runs each stopped one again alone with it.
     """
 
     plant: Plant
@@ -78,6 +86,8 @@ class Simulation:
     judge: Judge
     analyse: Analysis | None = None
     units: ChannelUnits | None = None
+    controller_name: str = ""
+    single: Callable[[int], Simulation] | None = None
 
     def __post_init__(self) -> None:
         periods = {"plant": self.plant.period, "controller": self.controller.period,
@@ -113,8 +123,9 @@ class Stepper:
     At each t_k: `observe` samples the sensors and the truth, records them, and stops a
     simulation as ``diverged`` when its tracking error is beyond the bound or not finite;
     `record` logs u(k) (and the controller's diagnostics) and stops a simulation whose u is
-    not finite; `advance` holds u(k) over one period on the simulations still running. A
-    stopped simulation keeps its data and is not advanced any more; the others go on.
+    not finite as ``failed``; `advance` holds u(k) over one period on the simulations still
+    running. A stopped simulation keeps its data and is not advanced any more; the others
+    go on.
 
     Args:
       simulation: what to step.
@@ -138,6 +149,8 @@ class Stepper:
         self.active = np.ones(n, dtype=bool)
         self.last = np.full(n, sim.n_samples)
         self.reason = [""] * n
+        self.status = ["completed"] * n
+        self.shared_fault = np.zeros(n, dtype=bool)
         self.logs: dict[str, Vector] = {}
         self.diagnostics: dict[str, Vector] = {}
         self._size = size
@@ -187,9 +200,10 @@ class Stepper:
         return (f"the tracking error of {name} left the bound metrics.max_abs_error = "
                 f"{bound:g}{unit} or is not finite")
 
-    def record(self, u: Vector, diagnostics: Mapping[str, Vector] | None = None) -> None:
+    def record(self, u: Vector, diagnostics: Mapping[str, Vector] | None = None,
+               source: str = "the agent") -> None:
         """Record u(k), (n, p), and the controller's diagnostics at t_k; a simulation whose
-        u is not finite stops there."""
+        u is not finite stops there as ``failed``, the reason naming `source`."""
         u = np.asarray(u, dtype=float)
         plant = self.simulation.plant
         if u.shape != (self.simulation.n, len(plant.input_names)):
@@ -199,7 +213,16 @@ class Stepper:
         self._log(self.logs, "control", u)
         for name, value in (diagnostics or {}).items():
             self._log(self.diagnostics, name, value)
-        self._stop(self.active & ~np.all(np.isfinite(u), axis=1), "the control is not finite")
+        bad = self.active & ~np.all(np.isfinite(u), axis=1)
+        for i in np.flatnonzero(bad):
+            self._stop(np.arange(self.simulation.n) == i, f"{source} returned a non-finite "
+                       f"control at sample {self.k}: u = {u[i].tolist()}", "failed")
+
+    def fail(self, reason: str) -> None:
+        """Stop every running simulation at t_k as ``failed``: the controller failed the
+        whole batch (it raised, or returned the wrong shape); u(k) is not recorded."""
+        self.shared_fault |= self.active
+        self._stop(self.active.copy(), reason, "failed")
 
     def advance(self) -> Vector:
         """Hold the recorded u(k) over [t_k, t_k+1) on the running simulations and observe
@@ -209,11 +232,12 @@ class Stepper:
         self.k += 1
         return self.observe()
 
-    def _stop(self, which: NDArray[np.bool_], reason: str) -> None:
+    def _stop(self, which: NDArray[np.bool_], reason: str, status: str = "diverged") -> None:
         for i in np.flatnonzero(which):
             self.active[i] = False
             self.last[i] = self.k
             self.reason[i] = reason
+            self.status[i] = status
 
     def _log(self, into: dict[str, Vector], name: str, value: Vector) -> None:
         log = into.get(name)
@@ -244,11 +268,13 @@ class Stepper:
             series["desired"] = Series(tracked, self.desired[i, rows])
             series["error"] = Series(tracked, series["tracked"].values - self.desired[i, rows])
             for name, values in self.diagnostics.items():
-                named = channels.get(name) or _state_names(tracked, values.shape[2])
+                named = channels.get(name) if isinstance(channels, Mapping) else None
+                if not isinstance(named, tuple | list) or len(named) != values.shape[2]:
+                    named = _state_names(tracked, values.shape[2])
                 series[f"controller/{name}"] = Series(tuple(named), values[i, rows])
             stopped = bool(self.reason[i])
             trajectory = Trajectory(
-                t=t[rows], series=series, status="diverged" if stopped else "completed",
+                t=t[rows], series=series, status=self.status[i],
                 diverged_at=float(t[self.last[i]]) if stopped else None,
                 wall_time=self.wall_time / sim.n, reason=self.reason[i],
                 body_poses=None if self._pose_log is None else self._pose_log[i, rows])
@@ -283,22 +309,72 @@ def final_error(trajectory: Trajectory, final_window: float) -> Vector:
 def run_batch(simulation: Simulation, poses: bool = False) -> list[Trajectory]:
     """Close the loop with the simulation's controller; one trajectory per simulation.
 
+    A controller that raises, returns a control or a diagnostic of the wrong shape, or a
+    control that is not finite stops the simulations concerned as ``failed``, the reason
+    naming the controller and the sample; what was logged before stays as it was. When
+    that is the whole batch's fault, the runs it stopped are run again alone
+    (`Simulation.single`), so that each run's status is its own.
+
     The controller's wall time is included in each trajectory's `wall_time` (the batch's
     loop time divided by n). `poses`: log the body poses (for 3D recordings).
     """
     controller = simulation.controller
+    name = f"controller {simulation.controller_name or type(controller).__name__!r}"
     stepper = Stepper(simulation, poses)
     start = time.perf_counter()
-    controller.reset(simulation.n)
     y = stepper.reset()
-    while True:
-        u = controller.step(y, stepper.reference_input)
-        stepper.record(u, controller.diagnostics)
+    try:
+        controller.reset(simulation.n)
+        running = True
+    except Exception as exc:  # the controller's bug: the run's status says so
+        stepper.fail(f"{name} raised {type(exc).__name__} in reset: {exc}")
+        running = False
+    while running:
+        try:
+            u = controller.step(y, stepper.reference_input)
+            diagnostics = controller.diagnostics
+        except Exception as exc:
+            stepper.fail(f"{name} raised {type(exc).__name__} at sample {stepper.k}: {exc}")
+            break
+        fault = _malformed(u, diagnostics, stepper)
+        if fault:
+            stepper.fail(f"{name} {fault} at sample {stepper.k}")
+            break
+        stepper.record(u, diagnostics, name)
         if stepper.done:
             break
         y = stepper.advance()
     stepper.wall_time = time.perf_counter() - start
-    return stepper.trajectories()
+    trajectories = stepper.trajectories()
+    if simulation.n > 1 and simulation.single is not None:
+        for i in np.flatnonzero(stepper.shared_fault):
+            trajectories[i] = run(simulation.single(int(i)), poses)
+    return trajectories
+
+
+def _malformed(u: object, diagnostics: object, stepper: Stepper) -> str:
+    """What is wrong with a controller's output at a sample ("" if nothing): u must be
+    (n, p) numbers, the diagnostics a mapping of (n, k) numbers, k the same at every
+    sample."""
+    sim = stepper.simulation
+    shape = (sim.n, len(sim.plant.input_names))
+    u_shape = _shape(u)
+    if u_shape is None:
+        return f"returned a control that is not an array of numbers ({type(u).__name__})"
+    if u_shape != shape:
+        return f"returned a control of shape {u_shape}, expected (n, p) = {shape}"
+    if not isinstance(diagnostics, Mapping):
+        return f"has diagnostics that are not a mapping ({type(diagnostics).__name__})"
+    for key, value in diagnostics.items():
+        d_shape = _shape(value)
+        if d_shape is None:
+            return f"returned a diagnostic {key!r} that is not an array of numbers"
+        known = stepper.diagnostics.get(key)
+        if len(d_shape) != 2 or d_shape[0] != sim.n or (
+                known is not None and d_shape[1] != known.shape[2]):
+            expected = f"({sim.n}, {known.shape[2]})" if known is not None else f"({sim.n}, k)"
+            return f"returned a diagnostic {key!r} of shape {d_shape}, expected {expected}"
+    return ""
 
 
 def run(simulation: Simulation, poses: bool = False) -> Trajectory:
@@ -309,9 +385,19 @@ def run(simulation: Simulation, poses: bool = False) -> Trajectory:
     return run_batch(simulation, poses)[0]
 
 
+def _shape(value: object) -> tuple[int, ...] | None:
+    """The shape of an array of numbers (float64 arrays without a copy), else None."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64:
+        return value.shape
+    try:
+        return np.shape(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        return None
+
+
 def _output(reference: LinearReference, states: Vector) -> Vector:
     """The tracked outputs C x_d of reference states (n, N + 1, ns): (n, N + 1, m)."""
-    return np.matmul(reference.C, states[..., None])[..., 0]
+    return rows_times(reference.C, states)
 
 
 def _state_names(tracked: tuple[str, ...], n: int) -> tuple[str, ...]:

@@ -269,11 +269,6 @@ def evaluate_batch(tasks: Sequence[Task], record_dir: Path | None = None) -> lis
             text.split())}]
 
 
-def evaluate(task: Task, record_dir: Path | None = None) -> Row:
-    """The row of one task (a batch of one)."""
-    return evaluate_batch([task], record_dir)[0]
-
-
 def _row(task: Task, trajectory: Trajectory, record_dir: Path | None, model: Any) -> Row:
     summary = summarize(trajectory, task.scenario.metrics, spec_of(task.scenario))
     if record_dir is not None:
@@ -294,8 +289,8 @@ def _record(task: Task, trajectory: Trajectory, summary: Summary, path: Path,
 
 
 def failed(row: Mapping[str, Any]) -> bool:
-    """Whether the row's run diverged or raised."""
-    return str(row.get("status")).startswith(("diverged", "error"))
+    """Whether the row's run diverged, its controller failed it, or it raised."""
+    return str(row.get("status")).startswith(("diverged", "failed", "error"))
 
 
 def aggregate(rows: Iterable[Mapping[str, Any]], keys: Sequence[str], metric: str) -> list[Row]:

@@ -1,7 +1,7 @@
 """Units: every number of the package is in SI, and says which unit it is in.
 
 Unit strings are what the package prints and stores (``"m/s"``, ``"rad/s²"``, ``"N·m"``,
-``"m³/s"``; ``"-"`` for a dimensionless number). A scenario value may be written with a
+``"m³/s"``; ``"1"`` for a dimensionless number). A scenario value may be written with a
 unit (``period: 20 ms``, ``relief_pressure: 10 bar``, ``pump_flow: 0.5 L/min``): the types
 below parse it with pint and convert it to the field's SI unit; a plain number is already in
 that unit. pint is imported only when a value with a unit is parsed or a unit converted for
@@ -23,8 +23,8 @@ from pydantic_core import core_schema
 if TYPE_CHECKING:
     import pint
 
-#: The unit of a dimensionless number (a normalised command, a ratio, a count of nothing).
-DIMENSIONLESS = "-"
+#: The unit of a dimensionless number (a normalised command, a ratio): the SI unit one.
+DIMENSIONLESS = "1"
 
 #: What a quantity of each SI unit is called, and an example written with another unit.
 _KINDS: dict[str, tuple[str, str]] = {

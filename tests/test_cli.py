@@ -26,10 +26,10 @@ def test_run_prints_the_summary_and_writes_the_recording(
     # every figure printed with its unit: x is dimensionless, u and its effort in 1/s
     assert all(len(cells) == 2 for cells in figures.values())
     units = {name: cells[1] for name, cells in figures.items()}
-    assert units == {**{f"{f}_x": "-" for f in ("peak_error", "rms_error", "peak_error_after",
+    assert units == {**{f"{f}_x": "1" for f in ("peak_error", "rms_error", "peak_error_after",
                                                 "rms_error_after", "final_error")},
                      "control_peak_u": "1/s", "control_rms_u": "1/s", "sim_time": "s",
-                     "wall_time": "s", "real_time_factor": "-"}
+                     "wall_time": "s", "real_time_factor": "1"}
     assert figures["sim_time"] == ["8", "s"]
     assert lines[-1] == f"recording: {out}"
     assert out.stat().st_size > 1000
@@ -43,7 +43,7 @@ def test_run_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert summary["recording"] is None
     numbers = {k for k, v in summary.items() if isinstance(v, float)}
     assert numbers == set(summary["units"])  # every number has its unit, and only numbers
-    assert summary["units"]["sim_time"] == "s" and summary["units"]["peak_error_x"] == "-"
+    assert summary["units"]["sim_time"] == "s" and summary["units"]["peak_error_x"] == "1"
 
 
 def test_excavator_json_has_no_figure_mixing_units(capsys: pytest.CaptureFixture[str]) -> None:
@@ -56,7 +56,7 @@ def test_excavator_json_has_no_figure_mixing_units(capsys: pytest.CaptureFixture
     assert units["peak_error_vx"] == units["peak_error_vz"] == "m/s"
     assert units["peak_error_omega"] == units["final_error_omega"] == "rad/s"
     assert units["peak_error_tip_speed"] == "m/s"
-    assert units["control_peak_u_boom"] == "-" and units["peak_levelling_error"] == "m"
+    assert units["control_peak_u_boom"] == "1" and units["peak_levelling_error"] == "m"
     assert "peak_error" not in summary  # no max over channels of different units
     vx, vz = summary["peak_error_vx"], summary["peak_error_vz"]
     assert max(vx, vz) <= summary["peak_error_tip_speed"] <= (vx**2 + vz**2) ** 0.5
@@ -108,11 +108,11 @@ def test_sweep_table_csv_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert table.count("converged") >= 2 and "diverged at t =" in table
     rows = csv_path.read_text().splitlines()
     assert len(rows) == 5 and rows[0].startswith("key,period [s],controller.kind,status,"
-                                                 "peak_error_x [-],")
+                                                 "peak_error_x [1],")
     assert "control_peak_u [1/s]" in rows[0] and "wall_time [s]" in rows[0]
     header = table.splitlines()[1]
     assert header.split()[:4] == ["period", "[s]", "controller.kind", "status"]
-    assert "peak_error_after_x [-]" in header
+    assert "peak_error_after_x [1]" in header
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -187,7 +187,7 @@ def test_the_command_line_writes_results_a_heat_map_and_recordings(
     assert fields[:6] == ["key", "period", "plant.x0", "sample", "controller.gain", "status"]
     assert len(rows) == 8 and "peak_error_after_x" in fields  # the default --metric
     header = (out / "results.csv").read_text().splitlines()[0].split(",")
-    assert header[:6] == ["key", "period [s]", "plant.x0 [-]", "sample", "controller.gain",
+    assert header[:6] == ["key", "period [s]", "plant.x0 [1]", "sample", "controller.gain",
                           "status"]
     assert (out / "peak_error_after_x.png").read_bytes()[:8] == PNG
     assert sorted(p.stem for p in (out / "runs").glob("*.rrd")) == sorted(rows)

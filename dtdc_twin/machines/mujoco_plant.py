@@ -91,6 +91,10 @@ class MujocoPlant:
         self.xpos = self.batch.bind("xpos")
         self.xquat = self.batch.bind("xquat")
         self._measured = np.array([model.joint(j).qposadr[0] for j in measured_joints])
+        joints = [model.joint(j).id for j in measured_joints]
+        limited = model.jnt_limited[joints].astype(bool)
+        self.y_min = np.where(limited, model.jnt_range[joints, 0], -np.inf)
+        self.y_max = np.where(limited, model.jnt_range[joints, 1], np.inf)
         self.events = [sorted(e, key=lambda event: event.time) for e in events] or [[]] * n
         self._body_mass = model.body_mass.copy()
 
@@ -122,6 +126,7 @@ class MujocoPlant:
         self.step_count = 0
         self.chunk_time = 0.0
         self._pending = [list(e) for e in self.events]
+        self._any_pending = any(self._pending)
         self._apply_due_events(0)
         self._filtered = self._raw_measurement()
 
@@ -155,6 +160,8 @@ class MujocoPlant:
 
     def _event_steps(self, start: int, stop: int) -> list[int]:
         """The physics steps in (start, stop] where a pending event falls, and stop."""
+        if not self._any_pending:
+            return [stop]
         dt = self.model.opt.timestep
         cuts = {round(e.time / dt) for pending in self._pending for e in pending}
         return sorted({c for c in cuts if start < c < stop} | {stop})
@@ -162,11 +169,14 @@ class MujocoPlant:
     def _apply_due_events(self, step: int) -> None:
         """Apply the events whose time falls at or before physics step `step`; the changed
         simulations' derived quantities are recomputed."""
+        if not self._any_pending:
+            return
         dt, changed = self.model.opt.timestep, []
         for i, pending in enumerate(self._pending):
             while pending and round(pending[0].time / dt) <= step:
                 pending.pop(0).apply(self.batch, i)
                 changed.append(i)
+        self._any_pending = any(self._pending)
         if changed:
             self.batch.forward(ids=np.array(changed))
 

@@ -31,7 +31,7 @@ def _empty() -> Mapping[str, tuple[str, ...]]:
 
 @dataclass(frozen=True)
 class ChannelUnits:
-    """The SI unit of every channel of a machine's runs (``-`` for dimensionless).
+    """The SI unit of every channel of a machine's runs (``1`` for dimensionless).
 
     Attributes:
       inputs: the plant's inputs u, name → unit, in the plant's `input_names` order.
@@ -48,6 +48,11 @@ class ChannelUnits:
     tracked: Mapping[str, str]
     truth: Mapping[str, tuple[str, ...]] = field(default_factory=_empty)
     diagnostics: Mapping[str, tuple[str, ...]] = field(default_factory=_empty)
+
+    def channels(self) -> dict[str, str]:
+        """Every input, sensor and tracked channel → its unit (their names do not collide
+        within a machine: a sensor and a tracked channel of one name are one quantity)."""
+        return {**self.inputs, **self.sensors, **self.tracked}
 
     def of_series(self, name: str, size: int) -> tuple[str, ...]:
         """The units of the channels of the trajectory series `name` with `size` channels,

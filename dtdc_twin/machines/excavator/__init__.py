@@ -16,6 +16,7 @@ from dtdc_twin.machines.excavator.config import (
     CylinderTDCConfig,
     ExcavatorPlantConfig,
     ExcavatorScenario,
+    ValvePIConfig,
 )
 from dtdc_twin.machines.excavator.controllers import (
     CylinderTDC,
@@ -28,6 +29,7 @@ from dtdc_twin.machines.excavator.joystick import JoystickLayer
 from dtdc_twin.machines.excavator.kinematics import ExcavatorGeometry
 from dtdc_twin.machines.excavator.plant import ExcavatorPlant
 from dtdc_twin.machines.spec import ChannelUnits, MachineSpec, View
+from dtdc_twin.plugin_config import PluginControllerConfig
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.simulation import Parts
 
@@ -75,12 +77,17 @@ def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
                             "cylinder velocity dynamics share one time constant (allowed: a "
                             f"scalar), got {tau.tolist()}")
     reference = building.reference(first, 3, source)
-    return Parts(plant, _controller(first, plant, reference, source), reference)
+    config = first.controller
+    controller = (
+        building.plugin(config, plant, reference, "excavator", first.period, source)
+        if isinstance(config, PluginControllerConfig) else
+        _controller(first, config, plant, reference, source))
+    return Parts(plant, controller, reference)
 
 
-def _controller(scenario: ExcavatorScenario, plant: ExcavatorPlant,
-                reference: LinearReference, source: str) -> JoystickCascade:
-    config = scenario.controller
+def _controller(scenario: ExcavatorScenario, config: CylinderTDCConfig | ValvePIConfig,
+                plant: ExcavatorPlant, reference: LinearReference,
+                source: str) -> JoystickCascade:
     try:
         characteristic = ValveCharacteristic.load(config.characteristic or str(SHIPPED))
     except ModelError as exc:
@@ -105,14 +112,14 @@ def _controller(scenario: ExcavatorScenario, plant: ExcavatorPlant,
 
 
 UNITS = ChannelUnits(
-    inputs={"u_boom": "-", "u_stick": "-", "u_bucket": "-"},  # normalised PWM
+    inputs={"u_boom": "1", "u_stick": "1", "u_bucket": "1"},  # normalised PWM
     sensors={"s_boom": "m", "s_stick": "m", "s_bucket": "m"},
     tracked={"vx": "m/s", "vz": "m/s", "omega": "rad/s"},
-    truth={"disturbance": ("N", "N"), "cylinder_velocity": ("m/s",) * 3, "spool": ("-",) * 3,
+    truth={"disturbance": ("N", "N"), "cylinder_velocity": ("m/s",) * 3, "spool": ("1",) * 3,
            "flow": ("L/min",) * 3, "pressure": ("bar",) * 4, "force": ("N",) * 3,
            "tip": ("m", "m", "rad"), "constraint": ("m",)},
     diagnostics={"setpoint": ("m/s",) * 3, "velocity": ("m/s",) * 3,
-                 "joystick_status": ("-",), "delta_hat": ("m/s²",) * 3, "w": ("m/s",) * 3})
+                 "joystick_status": ("1",), "delta_hat": ("m/s²",) * 3, "w": ("m/s",) * 3})
 
 VIEWS = (
     View("Bucket tip velocity vs joystick", ("tracked", "desired", "input"), "m/s"),
@@ -120,7 +127,7 @@ VIEWS = (
     View("Cylinder velocity: set point, measured, true, Γ(u) asked",
          ("controller/setpoint", "controller/velocity", "truth/cylinder_velocity",
           "controller/w"), "m/s"),
-    View("PWM command and spool", ("control", "truth/spool"), "-"),
+    View("PWM command and spool", ("control", "truth/spool"), "1"),
     View("Tip path vs commanded", ("path/tip", "path/commanded"), "m"),
     View("Path error", ("path/error",), "m", "mm"),
     View("Bucket angle drift", ("path/error",), "rad"),
@@ -136,7 +143,7 @@ VIEWS = (
     View("Bucket angle", ("truth/tip",), "rad", figure=False),
     View("Loop-closure violation", ("truth/constraint",), "m", figure=False),
     View("Joystick layer status (1 damped, 2 scaled, 4 stroke end)",
-         ("controller/joystick_status",), "-", figure=False),
+         ("controller/joystick_status",), "1", figure=False),
 )
 
 SPEC = MachineSpec(kind="excavator", scenario=ExcavatorScenario, build=build, units=UNITS,

@@ -21,6 +21,7 @@ from dtdc_twin.config import (
     all_positive,
 )
 from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
+from dtdc_twin.plugin_config import ControllerKinds, PluginControllerConfig
 from dtdc_twin.signals import Signal
 from dtdc_twin.units import UnitError, to_si
 
@@ -133,7 +134,8 @@ class JoystickConfig(Strict):
         return all_positive(v)
 
 
-ExcavatorController = Annotated[CylinderTDCConfig | ValvePIConfig, Field(discriminator="kind")]
+ExcavatorController = Annotated[CylinderTDCConfig | ValvePIConfig | PluginControllerConfig,
+                                ControllerKinds("excavator")]
 
 
 class ExcavatorScenario(ScenarioBase):

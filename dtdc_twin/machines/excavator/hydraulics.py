@@ -74,9 +74,9 @@ class HydraulicParams:
     """
 
     UNITS: ClassVar[dict[str, str]] = {
-        "pump_flow": "m³/s", "relief_pressure": "Pa", "dead_zone": "-",
-        "servo_time_constant": "s", "servo_rate_limit": "1/s", "discharge_coefficient": "-",
-        "metering_area": "m²", "bypass_area": "m²", "bypass_exponent": "-",
+        "pump_flow": "m³/s", "relief_pressure": "Pa", "dead_zone": "1",
+        "servo_time_constant": "s", "servo_rate_limit": "1/s", "discharge_coefficient": "1",
+        "metering_area": "m²", "bypass_area": "m²", "bypass_exponent": "1",
         "oil_density": "kg/m³", "bore": "m", "rod": "m"}
     PLAUSIBLE: ClassVar[dict[str, tuple[float, float]]] = {
         "pump_flow": (1e-8, 1e-2), "relief_pressure": (1e4, 1e8), "dead_zone": (0.0, 1.0),

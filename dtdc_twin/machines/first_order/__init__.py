@@ -13,6 +13,7 @@ from dtdc_twin.machines.first_order.config import FirstOrderScenario
 from dtdc_twin.machines.first_order.plant import FirstOrderPlant
 from dtdc_twin.machines.spec import ChannelUnits, MachineSpec, View
 from dtdc_twin.plant import Vector
+from dtdc_twin.plugin_config import PluginControllerConfig
 from dtdc_twin.simulation import Parts
 
 
@@ -40,18 +41,21 @@ def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
         breakpoints=d.breakpoints() if d else (), max_step=first.plant.max_step,
         filter_time_constant=first.sensors.lowpass_time_constant)
     reference = building.reference(first, 1, sources[0])
-    controller = building.tdc(first.controller, DESIGN_MODEL, reference, 1, first.period,
-                              sources[0])
+    config = first.controller
+    controller = (
+        building.plugin(config, plant, reference, "first_order", first.period, sources[0])
+        if isinstance(config, PluginControllerConfig) else
+        building.tdc(config, DESIGN_MODEL, reference, 1, first.period, sources[0]))
     return Parts(plant, controller, reference)
 
 
 #: x is dimensionless, so u, d, h = cos x + d and δ̂ are in 1/s.
-UNITS = ChannelUnits(inputs={"u": "1/s"}, sensors={"x": "-"}, tracked={"x": "-"},
+UNITS = ChannelUnits(inputs={"u": "1/s"}, sensors={"x": "1"}, tracked={"x": "1"},
                      truth={"disturbance": ("1/s", "1/s")}, diagnostics={"delta_hat": ("1/s",)})
 
 VIEWS = (
-    View("State vs desired", ("tracked", "desired", "measured", "input"), "-"),
-    View("Tracking error", ("error",), "-"),
+    View("State vs desired", ("tracked", "desired", "measured", "input"), "1"),
+    View("Tracking error", ("error",), "1"),
     View("Control", ("control",), "1/s"),
     View("Disturbance and its estimate", ("truth/disturbance", "controller/delta_hat"), "1/s"),
 )

@@ -1,4 +1,4 @@
-"""The two-link heavy arm: boom and stick of a 13–14 t excavator (paper §4, Figs. 3–6)."""
+"""The two-link heavy arm: boom and stick of a heavy excavator (paper §4, Figs. 3–6)."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from dtdc_twin.machines.two_link.config import ComputedTorqueConfig, PIDConfig, 
 from dtdc_twin.machines.two_link.design import manipulator_design_model
 from dtdc_twin.machines.two_link.plant import TwoLinkArmPlant, home
 from dtdc_twin.machines.two_link.point_mass import PointMassArm
+from dtdc_twin.plugin_config import PluginControllerConfig
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.simulation import Parts
 
@@ -46,6 +47,9 @@ def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
 def _controller(scenario: TwoLinkScenario, arm: PointMassArm, plant: TwoLinkArmPlant,
                 reference: LinearReference, source: str) -> Controller:
     config, m = scenario.controller, reference.n_inputs
+    if isinstance(config, PluginControllerConfig):
+        return building.plugin(config, plant, reference, "two_link_arm", scenario.period,
+                               source)
     if isinstance(config, PIDConfig):
         kp, ki, kd = (building.per_channel(g, m, f"controller.{k}", source)
                       for k, g in (("kp", config.kp), ("ki", config.ki), ("kd", config.kd)))

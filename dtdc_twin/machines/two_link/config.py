@@ -17,6 +17,7 @@ from dtdc_twin.config import (
     Strict,
     Unit,
 )
+from dtdc_twin.plugin_config import ControllerKinds, PluginControllerConfig
 
 PayloadMass = Annotated[Kilograms, Field(ge=0.0, le=5000.0)]
 
@@ -64,8 +65,9 @@ class ComputedTorqueConfig(Strict):
     kd: _PerSecond | tuple[_PerSecond, ...]
 
 
-TwoLinkController = Annotated[DiscreteTDCConfig | PIDConfig | ComputedTorqueConfig,
-                              Field(discriminator="kind")]
+TwoLinkController = Annotated[
+    DiscreteTDCConfig | PIDConfig | ComputedTorqueConfig | PluginControllerConfig,
+    ControllerKinds("two_link_arm")]
 
 
 class TwoLinkScenario(ScenarioBase):
