@@ -69,8 +69,8 @@ class TwinEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
 
     Reward: −Σ_c (e_c / e_max,c)², e = tracked − desired from the truth, e_max,c the
     scenario's ``metrics.max_abs_error`` of channel c (in its unit): dimensionless, in
-    [−m, 0] while the run goes on. Terminated when the runner would stop the run (``diverged``, ``failed``),
-    truncated at its last sample. ``info``: ``time`` [s], ``status``.
+    [−m, 0] while the run goes on. Terminated when the runner would stop the run
+    (``diverged``, ``failed``), truncated at its last sample. ``info``: ``time`` [s], ``status``.
     """
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (Gymnasium's interface)

@@ -355,7 +355,8 @@ def test_a_failed_run_is_recorded_up_to_its_fault(tmp_path: Path,
                  "controller.fail_at=5"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["status"].startswith("failed at t = 0.200 s: controller 'p_law' raised")
-    assert summary["control_peak"] == pytest.approx(4.0)  # |u(0)|: the finite samples
+    assert summary["control_peak_u"] == pytest.approx(4.0)  # |u(0)|: the finite samples
+    assert summary["units"]["control_peak_u"] == "1/s"
     name = recording.entity("control")
     t, control = recording.read(out, [name])[name]
     np.testing.assert_allclose(t, np.arange(6) * 0.04, atol=1e-9)
@@ -410,7 +411,8 @@ def test_check_run_compare_and_sweep_take_a_plugin(tmp_path: Path,
     parallel = sweep(sc, {"controller.gain": [1.0, 4.0], "plant.x0": [0.0, 0.5]}, str(path),
                      jobs=2)  # worker processes get the plug-in with the scenario
     assert [r["status"] for r in serial] == ["completed"] * 4
-    assert [r["peak_error_after"] for r in serial] == [r["peak_error_after"] for r in parallel]
+    assert [r["peak_error_after_x"] for r in serial] == [r["peak_error_after_x"] for r in
+                                                          parallel]
 
 
 def test_an_installed_entry_point_is_loaded_by_name(monkeypatch: pytest.MonkeyPatch) -> None:
