@@ -46,7 +46,8 @@ def test_check_and_run(env: dict[str, str], tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
     assert summary["status"] == "converged"
-    assert summary["peak_error"] < 0.01  # [rad], at 0 kg
+    assert max(summary["peak_error_q1"], summary["peak_error_q2"]) < 0.01  # at 0 kg
+    assert summary["units"]["peak_error_q1"] == summary["units"]["peak_error_q2"] == "rad"
     assert (tmp_path / "smc.rrd").stat().st_size > 0
     done = cli(env, tmp_path, "check", str(SCENARIO), "--set", "controller.eta=-1")
     assert (done.returncode, done.stderr) == (2, "dtdc-twin: error: --set controller.eta=-1: "
@@ -57,11 +58,13 @@ def test_sweep_on_worker_processes(env: dict[str, str], tmp_path: Path) -> None:
     done = cli(env, tmp_path, "sweep", str(SCENARIO), "--grid", "plant.payload_mass=0,300",
                "--grid", "controller.eta=10,20", "--jobs", "2", "--json")
     assert done.returncode == 0, done.stderr
-    rows = json.loads(done.stdout)
+    result = json.loads(done.stdout)
+    rows = result["rows"]
+    assert result["units"]["plant.payload_mass"] == "kg"
     assert [(r["plant.payload_mass"], r["controller.eta"]) for r in rows] == [
         (0, 10), (0, 20), (300, 10), (300, 20)]
     assert all(r["status"] == "converged" for r in rows)
-    assert rows[2]["peak_error"] > rows[0]["peak_error"]  # the payload shows
+    assert rows[2]["peak_error_q2"] > rows[0]["peak_error_q2"]  # the payload shows
 
 
 def test_robustness_command(env: dict[str, str], tmp_path: Path) -> None:

@@ -241,3 +241,30 @@ def test_a_sweep_grid_with_units_gives_si_columns() -> None:
     rows = sweep(sc, {"period": ["20 ms", "40 ms"]}, "test")
     assert [r["period"] for r in rows] == [0.02, 0.04]
     assert all(r["peak_error_after_x"] < 0.05 for r in rows), rows
+
+
+def test_rerun_views_name_their_unit_and_hide_the_channels_of_other_units(
+        tmp_path: Path) -> None:
+    """In the recording's blueprint each plot view is named with its SI unit, and a view of a
+    series mixing units (the excavator's V_x, V_z, Ω) shows only its unit's channels."""
+    from dtdc_twin import recording
+
+    sc = scenario.load(LEVELLING, ["duration=0.5"])
+    trajectory = simulate(sc)
+    path = tmp_path / "run.rrd"
+    recording.write(trajectory, recording.RecordingContent(
+        sc.name, scenario.dump(sc), views=spec_of(sc).views), path)
+    names = {name for kind, name, _ in recording.blueprint_views(path) if kind == "TimeSeries"}
+    assert {"Bucket tip velocity vs joystick [m/s]", "Bucket angular rate vs joystick [rad/s]",
+            "Path error [m]", "Supply and load pressures [bar]"} <= names
+    import rerun as rr
+
+    masks = set()
+    reader = rr.chunk.RrdReader(path)
+    for store in reader.blueprints():
+        for chunk in reader.stream(store=store):
+            rows = chunk.to_record_batch().to_pydict()
+            if "/overrides/series/tracked/" in chunk.entity_path and \
+                    "SeriesLines:visible_series" in rows:
+                masks.add(tuple(rows["SeriesLines:visible_series"][-1]))
+    assert masks == {(True, True, False), (False, False, True)}
