@@ -43,6 +43,8 @@ VARIANTS = {
         ["plant.hydraulics.dead_zone=[0.25, 0.1, 0.3]",
          "plant.hydraulics.servo_time_constant=0.08", "sensors.noise_std=1e-5", "seed=9"],
         ["plant.q0=[0.45, -1.2, -1.0]", "plant.hydraulics.relief_pressure=8e5"],
+        ["plant.payload_mass=2.0", "plant.hydraulics.tank_pressure=1.5e5",
+         "plant.hydraulics.vapour_pressure=2e3"],
     ]),
     "excavator_pi_digging": (DIGGING, [
         [], ["plant.payload_mass=0.1", "plant.hydraulics.pump_flow=7e-6"]]),

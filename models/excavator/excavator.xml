@@ -35,9 +35,11 @@
            Reference: kp = 3e6 N/m ~ oil-column stiffness beta*(A1^2/V1 + A2^2/V2) with
            beta_eff = 7e8 Pa, A1 = 2.01e-4 m^2, A2 = 1.51e-4 m^2, V1 = V2 = 1.5e-5 m^3 (README).
            Force range: retract 10 bar * annulus = -150.8 N, extend 10 bar * piston = 201.1 N.
-           ctrl: commanded rod speed [m/s]; |ctrl| <= 0.12 m/s, above the 111 mm/s that even a
-           1 L/min pump gives into the annulus (a safety clamp, not the hydraulics). -->
-      <intvelocity kp="3e6" ctrlrange="-0.12 0.12" forcerange="-150.8 201.1"/>
+           ctrl: commanded rod speed [m/s]; |ctrl| <= 0.3 m/s, above the 0.25 m/s at which the
+           fully open return edge (1.2 mm^2) lets a load within the force range overrun on the
+           make-up check (10 bar on the annulus), and the 111 mm/s of 1 L/min into it (a safety
+           clamp, not the hydraulics). -->
+      <intvelocity kp="3e6" ctrlrange="-0.3 0.3" forcerange="-150.8 201.1"/>
       <!-- Stiff loop closure: time constant 2 ms (2 timesteps, MuJoCo's safe minimum) and a
            constant impedance of 0.99 (0.999 rings against the servo at a 1 ms step). -->
       <equality solref="0.002 1" solimp="0.99 0.99 0.001"/>

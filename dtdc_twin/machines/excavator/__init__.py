@@ -116,8 +116,8 @@ VIEWS = (
     View("PWM command and spool", ("control", "truth/spool")),
     View("Tip path vs commanded", ("path/tip", "path/commanded")),
     View("Path error", ("path/error",)),
-    View("Flows [L/min]", ("truth/flow",)),
-    View("Pressures [bar]", ("truth/pressure",)),
+    View("Flows [m³/s]", ("truth/flow",)),
+    View("Pressures [Pa]", ("truth/pressure",)),
     View("External force and δ̂", ("truth/disturbance", "controller/delta_hat")),
 )
 

@@ -10,12 +10,17 @@ physics); a single run is a batch of one:
 2. **Open-centre valve + pump** (`HydraulicCircuit`). One fixed-displacement pump delivers
    Q_p into a three-section open-centre monoblock: the centre (bypass) passage runs through
    the sections in series to tank, the P ports are fed in parallel. A spool past its overlap
-   (the dead zone d_i) opens the metering edge P→A (s > 0, extend) or P→B (s < 0, retract)
-   and closes its bypass section. The supply pressure P_s balances the flows; pump flow is
-   shared by the open valves; an ideal relief valve caps P_s.
-3. **Load.** The load pressure comes from the actuator force F_i that MuJoCo reports, and
-   the rod velocity from the metered flow; the MuJoCo ``intvelocity`` actuator gets that
-   velocity as its ctrl.
+   (the dead zone d_i) opens the metering edges P→A and B→T (s > 0, extend) or P→B and A→T
+   (s < 0, retract) and closes its bypass section. Each work port has an anti-cavitation
+   make-up check from tank. The supply pressure P_s balances the flows; pump flow is shared
+   by the open valves; an ideal relief valve caps P_s. A cylinder at its end of stroke takes
+   no flow into that end.
+3. **Load.** The chamber pressures p_A, p_B and the rod velocity come from the actuator
+   force F_i that MuJoCo reports and the stroke; the MuJoCo ``intvelocity`` actuator gets
+   that velocity as its ctrl.
+
+Pressures are absolute [Pa] everywhere (`HydraulicParams.tank_pressure` is the vented
+reservoir's 1 atm); flows are in m³/s.
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ from dtdc_twin.plant import Vector
 #: Newton iterations at most; the iteration is monotone and typically stops after 1–4.
 _MAX_NEWTON = 50
 #: Newton stops once the flow residual is below this fraction of the pump flow.
-_FLOW_TOLERANCE = 1e-10
+_FLOW_TOLERANCE = 1e-13
 #: Constants as 0-d arrays: numpy broadcasts them faster than Python floats.
 _ZERO, _ONE, _MINUS_ONE = np.zeros(()), np.ones(()), -np.ones(())
 
@@ -48,7 +53,9 @@ class HydraulicParams:
       pump_flow: Q_p [m³/s]. 0.5 L/min: all of it into one 16 mm bore gives 41 mm/s
         extending and 55 mm/s retracting, inside the 30–60 mm/s of small model machines
         (1 L/min would give 83/111 mm/s).
-      relief_pressure: P_r [Pa]. The paper's 10 bar; stall force 201 N pushing, 151 N pulling.
+      relief_pressure: P_r [Pa], the relief valve's setting above tank pressure (it vents
+        to tank): P_s ≤ P_T + P_r. The paper's 10 bar; stall force 201 N pushing, 151 N
+        pulling.
       dead_zone: spool overlap d_i per valve (boom, stick, bucket), normalised stroke [-].
         The paper's characteristics (Fig. 10) have dead zones differing per cylinder.
       servo_time_constant: τ [s] of the servo's first-order lag; micro servos settle in
@@ -67,6 +74,13 @@ class HydraulicParams:
         |s| ≈ 0.55–0.65 for 2.5–5 bar and meters over the rest of the stroke (n = 1: ≈ 0.8).
       oil_density: ρ [kg/m³], ISO VG 32 mineral oil.
       bore: piston diameter [m]. rod: rod diameter [m].
+      tank_pressure: P_T [Pa, absolute], the reservoir's: vented to the atmosphere
+        (101 325 Pa, the standard atmosphere), return-line losses neglected. Every return
+        edge drains to it, the make-up checks draw from it, and the atmosphere around the
+        rod is at it too.
+      vapour_pressure: p_v [Pa, absolute], the oil's vapour pressure, the floor no chamber
+        may fall below; 1 kPa assumed (the make-up checks keep every chamber at P_T or
+        above, so it bounds the model's validity rather than entering its solution).
     """
 
     pump_flow: float = 0.5e-3 / 60.0
@@ -81,6 +95,8 @@ class HydraulicParams:
     oil_density: float = 870.0
     bore: float = 0.016
     rod: float = 0.008
+    tank_pressure: float = 101_325.0
+    vapour_pressure: float = 1e3
 
     def __post_init__(self) -> None:
         dead_zone = tuple(float(d) for d in self.dead_zone)
@@ -94,6 +110,9 @@ class HydraulicParams:
         if self.rod >= self.bore:
             raise ModelError(f"hydraulics: rod ({self.rod} m) must be thinner than the bore "
                              f"({self.bore} m)")
+        if self.vapour_pressure >= self.tank_pressure:
+            raise ModelError(f"hydraulics: vapour_pressure ({self.vapour_pressure} Pa) must be "
+                             f"below the tank pressure ({self.tank_pressure} Pa)")
 
     @property
     def piston_area(self) -> float:
@@ -176,20 +195,26 @@ class ServoBank:
 
 class CircuitState(NamedTuple):
     """One solution of the circuit for each simulation, for the actuators and the logs.
+    Pressures are absolute [Pa], flows [m³/s].
 
     Attributes:
-      supply_pressure: P_s [Pa], (n,), pump outlet.
-      load_pressure: P_L [Pa], (n, 3), of the side the spool sign selects (A for s ≥ 0).
-      metering_flow: Q [m³/s], (n, 3), into each cylinder, ≥ 0.
+      supply_pressure: P_s [Pa], (n,), pump outlet, in (P_T, P_T + P_r].
+      pressure_a: p_A [Pa], (n, 3), each cylinder's cap (piston) side chamber.
+      pressure_b: p_B [Pa], (n, 3), each cylinder's rod (annulus) side chamber.
+      cylinder_flow: Q_i [m³/s], (n, 3), into each cylinder's inlet chamber, A_in |v_i| ≥ 0:
+        through its metering edge from the supply and through its make-up check.
       bypass_flow: Q_b [m³/s], (n,), pump → tank through the centre passage.
-      relief_flow: Q_r [m³/s], (n,), through the relief valve (P_s = P_r).
-      makeup_flow: Q_m [m³/s], (n,), drawn from tank by overrunning loads (P_s = 0).
+      relief_flow: Q_r [m³/s], (n,), through the relief valve (P_s = P_T + P_r).
+      makeup_flow: Q_m,i [m³/s], (n, 3), from tank through each cylinder's anti-cavitation
+        check into its inlet chamber (an overrunning load). The pump's balance is
+        Q_p = Σ_i Q_i + Q_b + Q_r − Σ_i Q_m,i.
       rod_velocity: v [m/s], (n, 3), positive extending.
     """
 
     supply_pressure: Vector
-    load_pressure: Vector
-    metering_flow: Vector
+    pressure_a: Vector
+    pressure_b: Vector
+    cylinder_flow: Vector
     bypass_flow: Vector
     relief_flow: Vector
     makeup_flow: Vector
@@ -200,78 +225,107 @@ class HydraulicCircuit:
     """Pump, relief valve, open-centre valve and the three cylinders of each simulation, in
     steady state; one `HydraulicParams` per simulation.
 
-    Per simulation and cylinder i, with metering opening x_i and the side selected by the
-    spool sign:
+    **One cylinder.** The spool sign selects the side: the inlet chamber of area a and the
+    outlet of area b (a = A_p, b = A_a extending, s ≥ 0; the reverse retracting), and the
+    load opposing the motion f = F (extending) or −F (retracting), F the actuator force,
+    positive pushing the rod out. With pressures above tank π = p − P_T, Π = P_s − P_T, the
+    opening x and the edge gain c (both edges of a section open alike; c = 0 at a stroke end
+    the spool drives into),
 
-        x_i   = clip((|s_i| − d_i) / (1 − d_i), 0, 1)
-        σ_i   = 1/A_p if s_i ≥ 0 else −1/A_a            signed inverse area [1/m²]
-        P_L,i = σ_i F_i                                  P_A = F/A_p, P_B = −F/A_a
-        Q_i   = κ_i C_d A_m x_i √(2 max(P_s − P_L,i, 0)/ρ)   load-holding check: no reverse flow
-        v_i   = σ_i Q_i
+        x   = clip((|s| − d)/(1 − d), 0, 1),   c = C_d √(2/ρ) A_m x
+        Q_s = c √(Π − π_in)        meter-in edge P → inlet (a load-holding check: Q_s ≥ 0)
+        b v = c √π_out             meter-out edge outlet → T, v ≥ 0 the speed
+        a v = Q_s + Q_m            Q_m ≥ 0 through the make-up check, open only at π_in = 0
+        π_in a − π_out b = f       the force balance (the atmosphere on the rod is at P_T)
 
-    κ_i is the meter-out throttling: the spool opens the return edge (the other chamber to
-    tank) as much as the supply edge. With both edges in series and the force balance
-    P_in A_in − P_out A_out = ±F, the rod speed is v = C_d A_m x √(2(P_s A_in ∓ F)/ρ/(A_p³ +
-    A_a³)), i.e. a meter-in orifice scaled by κ = √(A_in³/(A_p³ + A_a³)) (0.84 extending,
-    0.55 retracting here): a load that overruns is held back by the outlet, as on the machine.
+    With P_L = f/a (the load pressure) and κ² = a³/(a³ + b³) this has two regimes:
 
-    The bypass sections, A_b c_i with c_i = (1 − x_i)^n, are in series:
-    A_eff = A_b (Σ_i c_i⁻²)^(−1/2) and Q_b = C_d A_eff √(2 P_s/ρ), so any spool at full
-    stroke shuts the centre (c_i = 0: c_i⁻² = ∞, A_eff = 0). It is handled as a fourth
-    orifice, to tank (P_L = 0). P_s balances
+    * both chambers at or above tank, while Π ≥ ν (ν = P_L if P_L ≥ 0, else −P_L (a/b)³):
+      with D = max(Π − P_L, 0),  a v = κ c √D,  π_in = P_L + (1 − κ²) D,
+      π_out = κ² (b/a)² D,  Q_m = 0. The meter-out edge throttles: κ = 0.84 extending, 0.55
+      retracting. D = 0 stalls the cylinder (the check holds the load, π_in = P_L).
+    * an overrunning load (P_L < 0) with Π < ν would pull the inlet below tank: its make-up
+      check opens and holds it at π_in = 0; the outlet carries the load, π_out = −f/b, the
+      meter-out edge alone sets the speed v = c √π_out / b, the supply edge passes
+      Q_s = c √Π and the check the rest, Q_m = a v − Q_s ≥ 0. At Π = ν the two agree.
 
-        Q_p = Q_b + Σ_i Q_i + Q_r − Q_m,   0 ≤ P_s ≤ P_r.
+    So no chamber falls below P_T > p_v: the oil never cavitates. With the spool inside its
+    overlap (x = 0) the trapped chambers hold the load, the unloaded one at tank (overlap
+    leakage drains it): π_A = max(F, 0)/A_p, π_B = max(−F, 0)/A_a. At a stroke end the spool
+    drives into, the cylinder takes no flow: π_in = max(Π, P_L), π_out = 0, and the end stop
+    bears the difference.
 
-    g(P) = Q_b + Σ Q_i − Q_p is non-decreasing in P. If g(P_r) < 0 an ideal relief valve
-    (no override) holds P_s = P_r and passes Q_r = −g(P_r); if g(0) ≥ 0, overrunning loads
-    (P_L < 0) draw more than the pump and anti-cavitation checks feed Q_m = g(0) from tank
-    at P_s = 0; otherwise g(P_s) = 0. An overrunning load thus flows faster, a load above
+    **The supply.** The bypass sections, A_b c_i with c_i = (1 − x_i)^n, are in series:
+    A_eff = A_b (Σ_i c_i⁻²)^(−1/2) and Q_b = C_d A_eff √(2Π/ρ), so any spool at full stroke
+    shuts the centre (c_i = 0: c_i⁻² = ∞, A_eff = 0). P_s balances
+
+        Q_p = Q_b + Σ_i Q_s,i + Q_r,   0 < Π ≤ P_r.
+
+    g(Π) = Q_b + Σ Q_s,i − Q_p is non-decreasing and g(0) = −Q_p (at P_s = P_T nothing flows
+    from the supply). If g(P_r) < 0, an ideal relief valve (no override) holds Π = P_r and
+    passes Q_r = −g(P_r): a cylinder stalled or at its end with the centre shut sends all of
+    Q_p over relief. Otherwise g(Π) = 0. An overrunning load thus flows faster, a load above
     P_s stalls its cylinder and a heavier one extends slower; at full stroke the centre is
     shut and the pump a flow source, so retracting is faster by A_p/A_a.
 
-    Root finding, row by row of the batch: g is evaluated at the 5 nodes {P_r} ∪ {P_L of
-    the open orifices} clipped to [0, P_r] (a closed orifice gives the node 0), sorted; the
-    bracket index j is the first node with g ≥ 0 (j = 0: makeup, j = 5: relief). On the
-    bracket [a, b] of consecutive nodes with g(a) < 0 ≤ g(b) no orifice opens, and with
-    P = a + w² every term is c √(k + w²), k ≥ 0: convex in w, with a finite slope even for
-    a term opening at a. Newton in w starts at the chord's zero, left of the root; its first
-    step lands right of the root and the next ones decrease quadratically. A row stops once
-    |g| ≤ 10⁻¹⁰ Q_p (its w is then frozen, so it gives the same P_s whatever the other rows
-    do), after 50 iterations at most. The makeup and relief rows take a = b = 0 or P_r and
-    stay frozen; a row that holds NaN comes out NaN without disturbing the others.
+    **Root finding**, row by row of the batch: g is evaluated at the 5 nodes {0, ν_i of the
+    open cylinders clipped to [0, P_r], P_r} (a closed one gives the node 0), sorted; the
+    bracket index j is the first node with g ≥ 0 (j = 4: relief). On the bracket [A, B] of
+    consecutive nodes with g(A) < 0 ≤ g(B) no cylinder changes regime, and with Π = A + w²
+    every term is k₁ √(k₂ + w²), k₂ ≥ 0: convex in w, with a finite slope even for a term
+    opening at A. Newton in w starts at the chord's zero, left of the root; its first step
+    lands right of the root and the next ones decrease quadratically. A row stops once
+    |g| ≤ 10⁻¹³ Q_p (its w is then frozen, so it gives the same P_s whatever the other rows
+    do), after 50 iterations at most. Relief rows take A = B = P_r and stay frozen; a row
+    that holds NaN comes out NaN without disturbing the others.
 
-    Neglected: tank-line losses (tank at 0 Pa), leakage, relief override,
-    oil compressibility and line dynamics (the flow settles instantly next to the servo).
+    Neglected: tank-line losses, check cracking pressures, leakage, relief override, oil
+    compressibility and line dynamics (the flow settles instantly next to the servo; the
+    plant lags the force the valve sees).
+
+    Args:
+      params: the hydraulic parameters of each simulation, (n,).
+      stroke_range: (lower, upper) end of each cylinder's stroke [m], (3, 2).
 
     Attributes:
       params: the hydraulic parameters of each simulation, (n,).
       n: number of simulations.
+      stroke_range: (3, 2) [m].
     """
 
-    def __init__(self, params: Sequence[HydraulicParams]) -> None:
+    def __init__(self, params: Sequence[HydraulicParams], stroke_range: ArrayLike) -> None:
         batch = _batch(params, "HydraulicCircuit")
         self.params = batch
         n = self.n = len(batch)
-        extend_gain, retract_gain, bypass_gain = [], [], []
+        self.stroke_range = np.array(stroke_range, dtype=float)
+        if self.stroke_range.shape != (3, 2) or not np.all(
+                self.stroke_range[:, 0] < self.stroke_range[:, 1]):
+            raise ModelError(f"hydraulics: stroke_range must be 3 (lower, upper) pairs with "
+                             f"lower < upper [m], got {self.stroke_range.tolist()}")
+        self._lower = self.stroke_range[:, 0].copy()
+        self._upper = self.stroke_range[:, 1].copy()
+        metering, bypass_gain, sides = [], [], []
         for p in batch:
             orifice = p.discharge_coefficient * math.sqrt(2.0 / p.oil_density)
-            metering = orifice * p.metering_area
-            cubes = p.piston_area**3 + p.annulus_area**3
-            extend_gain.append(metering * math.sqrt(p.piston_area**3 / cubes))
-            retract_gain.append(metering * math.sqrt(p.annulus_area**3 / cubes))
+            metering.append(orifice * p.metering_area)
             bypass_gain.append(orifice * p.bypass_area)
-        # Per-simulation constants, broadcast once to the shapes they meet (faster loops).
+            per_side = []
+            for a, b, sign in ((p.piston_area, p.annulus_area, 1.0),
+                               (p.annulus_area, p.piston_area, -1.0)):
+                kappa2 = a**3 / (a**3 + b**3)
+                per_side.append((sign / a, math.sqrt(kappa2), 1.0 - kappa2,
+                                 kappa2 * (b / a) ** 2, (a / b) ** 3, a / b))
+            sides.append(per_side)
+        # Per side, (n, 6, 3), broadcast once to the shapes they meet (faster loops): σ, κ,
+        # 1 − κ², κ² (b/a)², (a/b)³, a/b for the extending and the retracting side.
+        table = np.array(sides)  # (n, side, constant)
+        self._extend = np.repeat(table[:, 0, :, None], 3, axis=2)
+        self._retract = np.repeat(table[:, 1, :, None], 3, axis=2)
+        self._metering = np.repeat(np.array(metering)[:, None], 3, axis=1)  # C_d √(2/ρ) A_m
         dead_zone = np.array([p.dead_zone for p in batch])
         self._opening_scale = 1.0 / (1.0 - dead_zone)  # (n, 3)
         self._opening_offset = dead_zone * self._opening_scale
-        # Per side, (n, 2, 3): κ C_d √(2/ρ) A_m and the signed inverse area σ.
-        self._extend = np.broadcast_to(np.stack(
-            [extend_gain, [1.0 / p.piston_area for p in batch]], axis=1)[:, :, None],
-            (n, 2, 3)).copy()
-        self._retract = np.broadcast_to(np.stack(
-            [retract_gain, [-1.0 / p.annulus_area for p in batch]], axis=1)[:, :, None],
-            (n, 2, 3)).copy()
-        self._bypass_gain = np.array(bypass_gain)  # C_d √(2/ρ) A_b, (n,)
+        self._bypass_gain = np.array(bypass_gain)[:, None]  # C_d √(2/ρ) A_b, (n, 1)
         # numpy's `**` squares for the exponent 2 and takes the root for 0.5: a mixed batch
         # does the same for those rows, so that each row matches its run alone.
         exponent = np.array([p.bypass_exponent for p in batch], dtype=float)
@@ -283,129 +337,132 @@ class HydraulicCircuit:
             self._exact_powers = tuple(
                 (mask[:, None], op) for value, op in ((2.0, np.square), (0.5, np.sqrt))
                 if (mask := exponent == value).any())
-        pump = np.array([p.pump_flow for p in batch])  # Q_p [m³/s]
-        relief = np.array([p.relief_pressure for p in batch])  # P_r [Pa]
-        self._pump = pump
-        self._pump_nodes = np.repeat(pump[:, None], 5, axis=1)
-        self._pump_cell = pump[:, None, None].copy()
-        self._relief = np.repeat(relief[:, None], 4, axis=1)
+        pump = np.array([p.pump_flow for p in batch])
+        relief = np.array([p.relief_pressure for p in batch])
+        self._pump = pump[:, None]  # Q_p [m³/s], (n, 1)
+        self._relief = relief[:, None]  # P_r [Pa], (n, 1)
+        self._tank = np.array([p.tank_pressure for p in batch])[:, None]  # P_T [Pa], (n, 1)
 
-        # Work arrays, written in place by every solve (the returned state owns its arrays).
-        # Orifices 0–2 meter into the cylinders, orifice 3 is the centre passage (P_L = 0).
-        self._load = np.zeros((n, 4))
-        self._load_cylinders = self._load[:, :3]
-        self._load_row = self._load[:, None, :]
-        self._load_column = self._load[:, :, None]
-        self._gain = np.zeros((n, 4))
-        self._gain_metering = self._gain[:, :3]
-        self._gain_bypass = self._gain[:, 3]
-        self._gain_row = self._gain[:, None, :]
-        self._gain_column = self._gain[:, :, None]
-        self._inverse_centre_row = np.zeros((n, 1, 3))
-        self._inverse_centre = self._inverse_centre_row[:, 0, :]
-        self._inverse_centre_column = self._inverse_centre_row.reshape(n, 3, 1)
-        self._centre_sum = np.zeros((n, 1, 1))
-        self._centre_sum_flat = self._centre_sum.reshape(n)
-        self._clipped = np.zeros((n, 4))
-        self._open = np.zeros((n, 4))
-        # Per simulation, by column: nodes [0, P_L (4, sorted), P_r, P_r], g at the nodes
-        # [−1, g (5), 0], tolerance [∞, ∞, 10⁻¹⁰ Q_p (4), ∞], the relief factor
-        # [0 (6), 1] and the makeup one [0, −1, 0 (5)] of the imbalance Q_p − Q_b − Σ Q_i.
-        # Row r of flat[_gather + j] holds (a, b, g(a), g(b), tolerance, relief, makeup) of
-        # bracket j: for j = 0 (g ≥ 0 at the first node: makeup), a = b = 0; for j = 5
-        # (g < 0 at P_r: relief), a = b = P_r; both stay frozen.
-        self._table = np.zeros((n, 5, 7))
-        self._table[:, 0, 5:] = relief[:, None]
-        self._table[:, 1, 0] = -1.0
-        self._table[:, 2, :] = np.inf
-        self._table[:, 2, 2:6] = (_FLOW_TOLERANCE * pump)[:, None]
-        self._table[:, 3, 6] = 1.0
-        self._table[:, 4, 1] = -1.0
-        self._node_loads = self._table[:, 0, 1:5]
-        self._node_column = self._table[:, 0, 1:6, None]
-        self._node_excess = self._table[:, 1, 1:6]
-        self._excess_row = self._table[:, 1:2, 1:]
+        # Per simulation, by column: the nodes [0, ν (3, sorted), P_r, P_r], g at them
+        # [−Q_p, g (4), 0] and the tolerance [10⁻¹³ Q_p (4), ∞, ∞]. Row r of flat[_gather + j]
+        # holds (A, B, g(A), g(B), tolerance) of bracket j; j = 4 (relief): A = B = P_r,
+        # frozen. Written in place by every solve (the returned state owns its arrays).
+        self._table = np.zeros((n, 3, 6))
+        self._table[:, 0, 4:] = relief[:, None]
+        self._table[:, 1, 0] = -pump
+        self._table[:, 2, :4] = (_FLOW_TOLERANCE * pump)[:, None]
+        self._table[:, 2, 4:] = np.inf
+        self._nodes = self._table[:, 0, 1:4]
+        self._at = self._table[:, 0, 1:5, None]  # (n, 4, 1): g is evaluated there
+        self._excess = self._table[:, 1, 1:5]
         self._flat = self._table.reshape(-1)
-        start = 35 * np.arange(n) + 1
-        self._gather = np.stack([start - 1, start, start + 6, start + 7, start + 14,
-                                 start + 21, start + 28])[:, :, None, None]
-        self._matrix = np.zeros((n, 5, 4))
-        self._node_flow = np.zeros((n, 5, 1))
-        self._node_flow_flat = self._node_flow[:, :, 0]
-        self._negative = np.zeros((n, 1, 6), dtype=bool)
-        self._roots = np.zeros((2, n, 4, 1))  # √(k + w²) and its inverse, per orifice
-        self._root = self._roots[0]
-        self._inverse_root = self._roots[1]
+        start = 18 * np.arange(n)
+        self._gather = np.stack([start, start + 1, start + 6, start + 7,
+                                 start + 12])[:, :, None]  # (5, n, 1)
+        self._coefficient = np.zeros((n, 1, 4))  # per orifice: 3 cylinders, the centre
+        self._offset = np.zeros((n, 4, 1))
+        self._roots = np.zeros((2, n, 4, 1))  # √(k₂ + w²) and its inverse, per orifice
 
-    def solve(self, s: ArrayLike, force: ArrayLike) -> CircuitState:
+    def solve(self, s: ArrayLike, force: ArrayLike, stroke: ArrayLike) -> CircuitState:
         """Steady state of the circuit of each simulation.
 
         Args:
           s: spool positions [-], (n, 3), in [−1, 1].
           force: actuator forces F [N], (n, 3), positive pushing the rod out.
+          stroke: cylinder strokes [m], (n, 3): at or beyond an end of `stroke_range` a
+            cylinder takes no flow into that end.
         """
         s = np.asarray(s, dtype=float)
         force = np.asarray(force, dtype=float)
-        if s.shape != self._load_cylinders.shape or force.shape != s.shape:
-            raise ValueError(f"hydraulics: s and force must have shape "
-                             f"{self._load_cylinders.shape}, got {s.shape} and {force.shape}")
+        stroke = np.asarray(stroke, dtype=float)
+        shape = (self.n, 3)
+        if s.shape != shape or force.shape != shape or stroke.shape != shape:
+            raise ValueError(f"hydraulics: s, force and stroke must have shape {shape}, got "
+                             f"{s.shape}, {force.shape} and {stroke.shape}")
         with np.errstate(all="ignore"):  # shut centres divide by 0; frozen rows compute junk
-            return self._solve(s, force)
+            return self._solve(s, force, stroke)
 
-    def _solve(self, s: Vector, force: Vector) -> CircuitState:
-        side = np.where((s >= _ZERO)[:, None, :], self._extend, self._retract)  # (n, 2, 3)
+    def _solve(self, s: Vector, force: Vector, stroke: Vector) -> CircuitState:
+        extend = s >= _ZERO
+        sigma, kappa, one_minus, outlet_factor, cavitation_ratio, area_ratio = np.where(
+            extend[:, None, :], self._extend, self._retract).transpose(1, 0, 2)
         opening = np.minimum(
             np.maximum(np.abs(s) * self._opening_scale - self._opening_offset, _ZERO), _ONE)
         closing = _ONE - opening
         centre = closing ** self._exponent
         for rows, power in self._exact_powers:
             np.copyto(centre, power(closing), where=rows)
-        np.reciprocal(centre, out=self._inverse_centre)
-        np.matmul(self._inverse_centre_row, self._inverse_centre_column, out=self._centre_sum)
-        np.divide(self._bypass_gain, np.sqrt(self._centre_sum_flat), out=self._gain_bypass)
-        np.multiply(side[:, 0], opening, out=self._gain_metering)
-        inverse_area = side[:, 1]
-        np.multiply(inverse_area, force, out=self._load_cylinders)
+        inverse = np.reciprocal(centre)
+        inverse *= inverse
+        # C_d √(2/ρ) A_eff, (n, 1)
+        bypass = self._bypass_gain / np.sqrt(inverse.sum(axis=1, keepdims=True))
+        at_end = np.where(extend, stroke >= self._upper, stroke <= self._lower)
+        at_end &= opening > _ZERO  # a centred spool drives into no end
+        gain = np.where(at_end, _ZERO, self._metering * opening)  # c, (n, 3)
+        load = sigma * force  # P_L, (n, 3)
+        overrun = load < _ZERO
+        node = np.where(overrun, -load * cavitation_ratio, load)  # ν
+        moving = gain > _ZERO
+        np.multiply(np.minimum(np.maximum(node, _ZERO), self._relief), moving, out=self._nodes)
+        node = self._nodes.copy()
+        self._nodes.sort(axis=1)
+        upper_gain = kappa * gain  # κ c, for Π ≥ ν
+        lower_gain = gain * overrun  # c of the make-up regime, for Π < ν
 
-        # g at the nodes, and the bracket index j of each row.
-        np.maximum(self._load, _ZERO, out=self._clipped)
-        np.minimum(self._clipped, self._relief, out=self._clipped)
-        np.sign(self._gain, out=self._open)  # 1 if open, 0 if not: gains are ≥ 0
-        np.multiply(self._clipped, self._open, out=self._node_loads)
-        self._node_loads.sort(axis=1)  # all ≤ P_r, the last node
-        np.subtract(self._node_column, self._load_row, out=self._matrix)
-        np.maximum(self._matrix, _ZERO, out=self._matrix)
-        np.sqrt(self._matrix, out=self._matrix)
-        np.matmul(self._matrix, self._gain_column, out=self._node_flow)
-        np.subtract(self._node_flow_flat, self._pump_nodes, out=self._node_excess)
-        np.less(self._excess_row, _ZERO, out=self._negative)
-        j = self._negative.argmin(axis=2, keepdims=True)  # (n, 1, 1)
-        bracket = self._flat[self._gather + j]
-        a, b, excess_a, excess_b = bracket[0], bracket[1], bracket[2], bracket[3]  # (n, 1, 1)
-        tolerance = bracket[4]
+        # g at the nodes (sorted ν, P_r) and the bracket index j of each row.
+        at = self._at
+        flows = np.where(node[:, None, :] < at,
+                         upper_gain[:, None, :]
+                         * np.sqrt(np.maximum(at - load[:, None, :], _ZERO)),
+                         lower_gain[:, None, :] * np.sqrt(at))  # (n, 4, 3)
+        np.subtract(flows.sum(axis=2) + bypass * np.sqrt(at[:, :, 0]), self._pump,
+                    out=self._excess)
+        negative = self._excess < _ZERO
+        j = negative.argmin(axis=1)[:, None]  # the first g ≥ 0
+        j[negative[:, 3]] = 4  # g(P_r) < 0: relief
+        a, b, excess_a, excess_b, tolerance = self._flat[self._gather + j]  # (n, 1) each
 
-        # Newton in w on [a, b], P = a + w² (see the class docstring).
-        coefficient = self._gain_row * (self._load_row < b)  # (n, 1, 4)
-        offset = np.maximum(a - self._load_column, _ZERO)  # (n, 4, 1)
+        # Newton in w on [A, B], Π = A + w² (see the class docstring).
+        upper = node < b
+        coefficient, offset = self._coefficient, self._offset
+        coefficient[:, 0, :3] = np.where(upper, upper_gain, lower_gain)
+        coefficient[:, 0, 3:] = bypass
+        offset[:, :3, 0] = np.maximum(a - load * upper, _ZERO)
+        offset[:, 3] = a
         w_max = np.sqrt(b - a)
-        w = w_max * excess_a / (excess_a - excess_b)
+        w = w_max * excess_a / (excess_a - excess_b)  # 0 for relief rows (w_max = 0)
+        roots = self._roots
         for _ in range(_MAX_NEWTON):
-            np.sqrt(offset + w * w, out=self._root)
-            np.reciprocal(self._root, out=self._inverse_root)
-            flow_sums = np.matmul(coefficient, self._roots)  # g + Q_p, g'/w: (2, n, 1, 1)
-            excess = flow_sums[0] - self._pump_cell
-            moving = np.abs(excess) > tolerance
-            if not np.count_nonzero(moving):
+            np.sqrt(offset + (w * w)[:, :, None], out=roots[0])
+            np.reciprocal(roots[0], out=roots[1])
+            flow_sums = np.matmul(coefficient, roots)  # g + Q_p, g'/w: (2, n, 1, 1)
+            excess = flow_sums[0, :, 0] - self._pump
+            still = np.abs(excess) > tolerance
+            if not np.count_nonzero(still):
                 break
-            step = w - excess / (w * flow_sums[1])
-            np.copyto(w, np.minimum(step, w_max), where=moving)
-        p_supply = np.minimum(a + w * w, b)  # (n, 1, 1)
+            step = w - excess / (w * flow_sums[1, :, 0])
+            np.copyto(w, np.minimum(step, w_max), where=still)
+        supply = np.minimum(a + w * w, b)  # Π, (n, 1)
 
-        flow = self._gain * np.sqrt(np.maximum(p_supply[:, 0] - self._load, _ZERO))
-        imbalance = self._pump - flow.sum(axis=1)
-        relief_makeup = bracket[5:].reshape(2, self.n) * imbalance
-        relief_makeup += _ZERO  # no −0.0
-        metering = flow[:, :3]
-        return CircuitState(p_supply.reshape(self.n), self._load_cylinders.copy(), metering,
-                            flow[:, 3], relief_makeup[0], relief_makeup[1],
-                            inverse_area * metering)
+        # Each cylinder in its regime at Π: flows and chamber pressures. A closed one takes
+        # the regime of its load's sign with D = 0: the trapped chambers' convention.
+        regime = (upper & moving) | ~overrun  # both chambers at or above tank
+        drop = np.maximum(supply - load, _ZERO)  # D
+        outlet_overrun = -load * area_ratio  # π_out = −f/b of the make-up regime
+        inflow = np.where(regime, upper_gain * np.sqrt(drop),
+                          area_ratio * gain * np.sqrt(outlet_overrun))  # a v
+        metered = np.where(regime, inflow, np.minimum(gain * np.sqrt(supply), inflow))
+        drop *= moving
+        inlet = np.where(regime, np.maximum(load + one_minus * drop, _ZERO), _ZERO)
+        outlet = np.where(regime, outlet_factor * drop, outlet_overrun)
+        np.copyto(inlet, np.maximum(supply, load), where=at_end)
+        np.copyto(outlet, _ZERO, where=at_end)
+        bypass_flow = bypass * np.sqrt(supply)
+        relief_flow = (self._pump - (metered.sum(axis=1, keepdims=True) + bypass_flow)) * (
+            j == 4)
+        tank = self._tank
+        return CircuitState(
+            (tank + supply).reshape(self.n),
+            tank + np.where(extend, inlet, outlet), tank + np.where(extend, outlet, inlet),
+            inflow, bypass_flow.reshape(self.n), relief_flow.reshape(self.n) + _ZERO,
+            inflow - metered, sigma * inflow)

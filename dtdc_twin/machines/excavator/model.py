@@ -3,7 +3,10 @@
 The arm is a kinematic tree with three cylinder loops closed by equality ``connect``
 constraints. A state is consistent when each barrel points at its rod pin, each slide sits at
 the stroke that closes its loop, and each ``intvelocity`` actuator state (the integrated
-stroke set point) equals that stroke; otherwise the loop or the servo snaps at t = 0.
+stroke set point) equals that stroke; otherwise the loop or the servo snaps at t = 0. A
+state at rest is in equilibrium when, in addition, each servo already carries the cylinder
+force of the static balance (`start_at_rest`); otherwise the arm settles under its load
+in the first few steps.
 """
 
 from __future__ import annotations
@@ -19,6 +22,11 @@ from dtdc_twin.machines.excavator import names
 from dtdc_twin.paths import MODELS_DIR
 
 EXCAVATOR_DIR = MODELS_DIR / "excavator"
+#: `start_at_rest`: Newton iterations at most, the qacc [m/s², rad/s²] it stops below, and
+#: the finite-difference step [m, rad].
+_SETTLE_ITERATIONS = 8
+_SETTLE_TOLERANCE = 1e-9
+_SETTLE_STEP = 1e-8
 SCENE_XML = EXCAVATOR_DIR / "scene.xml"
 
 
@@ -81,6 +89,87 @@ def set_configuration(m: mujoco.MjModel, d: mujoco.MjData, q: ArrayLike) -> None
     for name, stroke in zip(names.ACTUATORS, strokes, strict=True):
         d.act[m.actuator(name).actadr[0]] = stroke
     mujoco.mj_forward(m, d)
+
+
+def static_cylinder_forces(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """The cylinder forces F [N], (3,), positive pushing, that hold d's configuration at
+    rest, from the static balance of the closed loops (after ``mj_forward``):
+
+        Σ_i F_i e_slide,i + J_cᵀ λ = qfrc_bias − qfrc_passive,
+
+    J_c the (9, nv) Jacobian of the three loop closures (rod end minus rod pin), λ their
+    forces; solved by least squares (the planar arm leaves the out-of-plane rows empty).
+
+    Raises:
+        ModelError: if no such forces exist (the configuration is not a closed arm).
+    """
+    jacobian = np.zeros((3, m.nv))
+    rows = []
+    for end, pin in zip(names.ROD_ENDS, names.ROD_PINS, strict=True):
+        mujoco.mj_jacSite(m, d, jacobian, None, m.site(end).id)
+        closure = jacobian.copy()
+        mujoco.mj_jacSite(m, d, jacobian, None, m.site(pin).id)
+        rows.append(closure - jacobian)
+    slides = np.zeros((m.nv, 3))
+    for i, name in enumerate(names.ACTUATORS):
+        actuator = m.actuator(name)
+        slides[m.jnt_dofadr[actuator.trnid[0]], i] = actuator.gear[0]
+    matrix = np.hstack([slides, np.vstack(rows).T])
+    rhs = d.qfrc_bias - d.qfrc_passive
+    solution, *_ = np.linalg.lstsq(matrix, rhs, rcond=None)
+    if np.abs(matrix @ solution - rhs).max() > 1e-9 * (1.0 + np.abs(rhs).max()):
+        raise ModelError("no cylinder forces hold this configuration at rest")
+    return np.asarray(solution[:3])
+
+
+def start_at_rest(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """Put d, at rest in the configuration `set_configuration` gave it, in static
+    equilibrium, its hinge angles kept: each ``intvelocity`` servo carries its cylinder's
+    static force (its force is kp (act − stroke), so act = stroke + F/kp: the oil column
+    compressed by its load) and each soft loop closure its static stretch (MuJoCo's soft
+    equality needs a violation to carry a force: 23 µm at the boom with 2 kg in the bucket).
+
+    From the rigid balance (`static_cylinder_forces`), Newton's method on the barrel
+    pivots, the strokes and the actuator states x (9,) drives qacc(x) to zero, with a
+    forward-difference Jacobian (the soft model is nearly linear in x: 2–3 iterations).
+    Ends with ``mj_forward``. Returns the cylinder forces F [N], (3,).
+
+    Raises:
+        ModelError: if no equilibrium is found (e.g. a force beyond the actuator's range).
+    """
+    mujoco.mj_forward(m, d)
+    actuators = [m.actuator(name) for name in names.ACTUATORS]
+    qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in names.PIVOTS + names.SLIDES])
+    act = np.array([a.actadr[0] for a in actuators])
+    gain = np.array([a.gainprm[0] for a in actuators])
+    strokes = d.qpos[qpos[3:]]
+    d.act[act] = strokes + static_cylinder_forces(m, d) / gain
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        d.qpos[qpos], d.act[act] = x[:6], x[6:]
+        mujoco.mj_forward(m, d)
+        return d.qacc.copy()
+
+    x = np.concatenate([d.qpos[qpos], d.act[act]])
+    r = residual(x)
+    for _ in range(_SETTLE_ITERATIONS):
+        if np.abs(r).max() <= _SETTLE_TOLERANCE:
+            break
+        jacobian = np.empty((m.nv, x.size))
+        for k in range(x.size):
+            step = np.zeros(x.size)
+            step[k] = _SETTLE_STEP
+            jacobian[:, k] = (residual(x + step) - r) / _SETTLE_STEP
+        x = x - np.linalg.lstsq(jacobian, r, rcond=None)[0]
+        r = residual(x)
+    forces = np.asarray(d.actuator_force[[a.id for a in actuators]])
+    ranges = np.array([a.actrange for a in actuators])
+    if (np.abs(r).max() > _SETTLE_TOLERANCE or np.any(d.act[act] < ranges[:, 0])
+            or np.any(d.act[act] > ranges[:, 1])):
+        raise ModelError(f"no static equilibrium: the cylinders would need more than their "
+                         f"force range (forces {np.round(forces, 1)} N, largest qacc "
+                         f"{np.abs(r).max():.3g})")
+    return forces
 
 
 def home_angles(m: mujoco.MjModel) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from types import MappingProxyType
 
@@ -17,13 +18,15 @@ from dtdc_twin.machines.excavator.hydraulics import (
     HydraulicParams,
     ServoBank,
 )
-from dtdc_twin.machines.excavator.model import build_model, home_angles, set_configuration
+from dtdc_twin.machines.excavator.model import (
+    build_model,
+    home_angles,
+    set_configuration,
+    start_at_rest,
+)
 from dtdc_twin.machines.mujoco_plant import MujocoPlant
 from dtdc_twin.plant import Vector
 from dtdc_twin.signals import Signal
-
-_BAR = 1e5
-_L_PER_MIN = 1e3 * 60.0
 
 
 class ExcavatorPlant(MujocoPlant):
@@ -31,11 +34,17 @@ class ExcavatorPlant(MujocoPlant):
     n simulations, each with its own payload, initial pose and hydraulic parameters.
 
     Per control period the PWM commands u ∈ [−1, 1]³ are held; every hydraulic substep the
-    servos move the spools (`ServoBank`), the circuit gives the rod velocities for the
-    spools and the current cylinder forces (`HydraulicCircuit`), and those become the
-    ``intvelocity`` actuators' ctrl, which integrate them into stroke: the cylinders do
-    not sag, load and gravity change their speed, the pump's flow is shared. An optional
-    external force acts at the bucket tip (a digging resistance).
+    servos move the spools (`ServoBank`), the circuit gives the rod velocities and chamber
+    pressures for the spools, the cylinder forces and strokes (`HydraulicCircuit`), and
+    the velocities become the ``intvelocity`` actuators' ctrl, which integrate them into
+    stroke: the cylinders do not sag, load and gravity change their speed, the pump's flow
+    is shared, a cylinder at its end of stroke takes no flow. The strokes the circuit gets
+    are the actuator states, the strokes the cylinders' oil volumes give (MuJoCo clamps
+    them to the stroke range, exactly at its ends; the rod itself stays short of an end by
+    the oil column's compression under the load, F/kp ≤ 67 µm). Each simulation starts at
+    rest in static equilibrium (`model.start_at_rest`): the servos, the pressure lag and
+    the loop closures already carry the load, so that nothing settles at t = 0. An
+    optional external force acts at the bucket tip (a digging resistance).
 
     Measured: the three cylinder strokes [m] (linear displacement sensors). Tracked (truth):
     the bucket's Cartesian velocity (V_x, V_z [m/s] of the tip, Ω [rad/s] of the bucket).
@@ -61,8 +70,13 @@ class ExcavatorPlant(MujocoPlant):
         "disturbance": ("fx", "fz"),  # external force at the tip [N]
         "cylinder_velocity": ("boom", "stick", "bucket"),  # [m/s]
         "spool": ("boom", "stick", "bucket"),  # servo / spool positions [-]
-        "flow": ("boom", "stick", "bucket"),  # into the cylinders [L/min]
-        "pressure": ("supply", "boom", "stick", "bucket"),  # supply and load pressures [bar]
+        # [m³/s]: into each cylinder's inlet chamber, signed as its rod velocity (positive
+        # into the cap side); through the centre passage, the relief valve, and the
+        # make-up checks (all three cylinders) from tank.
+        "flow": ("boom", "stick", "bucket", "bypass", "relief", "makeup"),
+        # absolute [Pa]: the pump's supply, and each cylinder's cap side (a) and rod side (b).
+        "pressure": ("supply", "boom_a", "boom_b", "stick_a", "stick_b", "bucket_a",
+                     "bucket_b"),
         "force": ("boom", "stick", "bucket"),  # cylinder forces [N]
         "tip": ("x", "z", "phi"),  # bucket tip [m] and bucket angle [rad]
         "constraint": ("loop_violation",),  # largest loop-closure error [m]
@@ -81,7 +95,8 @@ class ExcavatorPlant(MujocoPlant):
         home = home_angles(model)
         self.q0 = np.array([home if q is None else np.asarray(q, dtype=float) for q in q0])
         self.servos = ServoBank(hydraulics)
-        self.circuit = HydraulicCircuit(hydraulics)
+        self.circuit = HydraulicCircuit(hydraulics,
+                                        [model.joint(j).range for j in names.SLIDES])
         self.tip_force = tip_force
         self.load_time_constant = load_time_constant
         self._slides = np.array([model.joint(j).dofadr[0] for j in names.SLIDES])
@@ -102,7 +117,8 @@ class ExcavatorPlant(MujocoPlant):
         self._sensordata = self.batch.bind("sensordata")
         self._xfrc = self.batch.bind("xfrc_applied")
         self._mass = self.batch.expand("body_mass")
-        self._scratch = mujoco.MjData(model)
+        self._statics = copy.deepcopy(model)  # the scratch model, with each payload in turn
+        self._scratch = mujoco.MjData(self._statics)
         self._u = np.zeros((n, 3))
         self.u_min, self.u_max = -np.ones(3), np.ones(3)  # normalised PWM
 
@@ -110,21 +126,24 @@ class ExcavatorPlant(MujocoPlant):
         self._mass[:, self._payload] = self.payload_mass
 
     def _initial_state(self) -> None:
-        m, d = self.model, self._scratch
+        m, d = self._statics, self._scratch
         for i in range(self.n):
+            m.body_mass[self._payload] = self.payload_mass[i]
+            mujoco.mj_setConst(m, d)  # as the batch's set_const: the constraints' impedance
             mujoco.mj_resetData(m, d)
             try:
                 set_configuration(m, d, self.q0[i])
+                start_at_rest(m, d)
             except ModelError as exc:
                 raise ParameterError("q0", str(exc), simulation=i) from None
             self.qpos[i], self.qvel[i], self._act[i] = d.qpos, d.qvel, d.act
         self.servos.reset()
-        zeros = np.zeros((self.n, 3))
-        self._circuit: CircuitState = self.circuit.solve(zeros, zeros)
 
     def reset(self) -> None:
         super().reset()
-        self._load = self._force.copy()
+        self._load = self._force.copy()  # the static forces: the pressures already built up
+        self._circuit: CircuitState = self.circuit.solve(self.servos.position, self._load,
+                                                         self._act)
 
     def _apply(self, u: Vector) -> None:
         self._u = np.clip(u, -1.0, 1.0)
@@ -134,7 +153,7 @@ class ExcavatorPlant(MujocoPlant):
         spool = self.servos.advance(self._u, dt)
         self._load += (1.0 - np.exp(-dt / self.load_time_constant)) * (self._force
                                                                         - self._load)
-        self._circuit = self.circuit.solve(spool, self._load)
+        self._circuit = self.circuit.solve(spool, self._load, self._act)
         self.ctrl[:] = self._circuit.rod_velocity
         if self.tip_force is not None:
             force = np.zeros(3)
@@ -164,6 +183,8 @@ class ExcavatorPlant(MujocoPlant):
                            - self._site_xpos[:, self._rod_pins]).max(axis=(1, 2))
         return np.concatenate([
             force, self.qvel[:, self._slides], self.servos.position,
-            c.metering_flow * np.sign(c.rod_velocity) * _L_PER_MIN,
-            c.supply_pressure[:, None] / _BAR, c.load_pressure / _BAR, self._force,
+            c.cylinder_flow * np.sign(c.rod_velocity), c.bypass_flow[:, None],
+            c.relief_flow[:, None], c.makeup_flow.sum(axis=1, keepdims=True),
+            c.supply_pressure[:, None],
+            np.stack([c.pressure_a, c.pressure_b], axis=2).reshape(self.n, 6), self._force,
             tip[:, [0, 2]], phi[:, None], violation[:, None]], axis=1)
