@@ -154,7 +154,8 @@ def test_empty_batches_and_wrong_shapes_are_rejected() -> None:
     with pytest.raises(ModelError, match="needs the parameters of at least one simulation"):
         HydraulicCircuit([], STROKES)
     for strokes in ((0.0, 0.09), ((0.0, 0.09), (0.0, 0.08), (0.07, 0.0))):
-        with pytest.raises(ModelError, match="stroke_range must be 3 .lower, upper. pairs"):
+        with pytest.raises(ModelError,
+                           match=re.escape("stroke_range must be 3 (lower, upper) pairs")):
             HydraulicCircuit([PARAMS], strokes)
     circuit, servo = HydraulicCircuit([PARAMS] * 2, STROKES), ServoBank([PARAMS] * 2)
     assert circuit.n == servo.n == 2
@@ -491,7 +492,7 @@ def test_flow_is_conserved_and_pressures_are_bounded() -> None:
         assert np.all(inlet[state.makeup_flow > 0.0] == P_T)
         assert state.relief_flow >= 0.0
         assert state.relief_flow == 0.0 or state.supply_pressure == P_T + P_R
-    assert P_T > PARAMS.vapour_pressure
+    assert PARAMS.vapour_pressure < P_T
     assert np.count_nonzero(batch.relief_flow) > 50
     assert np.count_nonzero(batch.makeup_flow.sum(axis=1)) > 500
 
