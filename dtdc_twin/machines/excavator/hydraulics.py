@@ -255,9 +255,9 @@ class HydraulicCircuit:
     drives into, the cylinder takes no flow: π_in = max(Π, P_L), π_out = 0, and the end stop
     bears the difference.
 
-    **The supply.** The bypass sections, A_b c_i with c_i = (1 − x_i)^n, are in series:
-    A_eff = A_b (Σ_i c_i⁻²)^(−1/2) and Q_b = C_d A_eff √(2Π/ρ), so any spool at full stroke
-    shuts the centre (c_i = 0: c_i⁻² = ∞, A_eff = 0). P_s balances
+    **The supply.** The bypass sections, A_b z_i with z_i = (1 − x_i)^n, are in series:
+    A_eff = A_b (Σ_i z_i⁻²)^(−1/2) and Q_b = C_d A_eff √(2Π/ρ), so any spool at full stroke
+    shuts the centre (z_i = 0: z_i⁻² = ∞, A_eff = 0). P_s balances
 
         Q_p = Q_b + Σ_i Q_s,i + Q_r,   0 < Π ≤ P_r.
 
@@ -268,8 +268,8 @@ class HydraulicCircuit:
     P_s stalls its cylinder and a heavier one extends slower; at full stroke the centre is
     shut and the pump a flow source, so retracting is faster by A_p/A_a.
 
-    **Root finding**, row by row of the batch: g is evaluated at the 5 nodes {0, ν_i of the
-    open cylinders clipped to [0, P_r], P_r} (a closed one gives the node 0), sorted; the
+    **Root finding**, row by row of the batch: g is evaluated at the 5 nodes {0, ν_i clipped
+    to P_r, P_r}, sorted (a closed cylinder's node changes nothing: its gains are 0); the
     bracket index j is the first node with g ≥ 0 (j = 4: relief). On the bracket [A, B] of
     consecutive nodes with g(A) < 0 ≤ g(B) no cylinder changes regime, and with Π = A + w²
     every term is k₁ √(k₂ + w²), k₂ ≥ 0: convex in w, with a finite slope even for a term
@@ -302,26 +302,27 @@ class HydraulicCircuit:
                 self.stroke_range[:, 0] < self.stroke_range[:, 1]):
             raise ModelError(f"hydraulics: stroke_range must be 3 (lower, upper) pairs with "
                              f"lower < upper [m], got {self.stroke_range.tolist()}")
-        self._lower = self.stroke_range[:, 0].copy()
-        self._upper = self.stroke_range[:, 1].copy()
-        metering, bypass_gain, sides = [], [], []
+        lower, upper = self.stroke_range.T
+        bypass_gain: list[float] = []
+        sides: list[list[list[Vector]]] = []
         for p in batch:
             orifice = p.discharge_coefficient * math.sqrt(2.0 / p.oil_density)
-            metering.append(orifice * p.metering_area)
+            metering = orifice * p.metering_area
             bypass_gain.append(orifice * p.bypass_area)
             per_side = []
-            for a, b, sign in ((p.piston_area, p.annulus_area, 1.0),
-                               (p.annulus_area, p.piston_area, -1.0)):
+            for a, b, sign, end in ((p.piston_area, p.annulus_area, 1.0, upper),
+                                    (p.annulus_area, p.piston_area, -1.0, -lower)):
                 kappa2 = a**3 / (a**3 + b**3)
-                per_side.append((sign / a, math.sqrt(kappa2), 1.0 - kappa2,
-                                 kappa2 * (b / a) ** 2, (a / b) ** 3, a / b))
+                constants = (sign / a, metering, math.sqrt(kappa2) * metering, 1.0 - kappa2,
+                             kappa2 * (b / a) ** 2, -((a / b) ** 3), a / b, -a / b, sign)
+                per_side.append([np.full(3, value) for value in constants] + [end])
             sides.append(per_side)
-        # Per side, (n, 6, 3), broadcast once to the shapes they meet (faster loops): σ, κ,
-        # 1 − κ², κ² (b/a)², (a/b)³, a/b for the extending and the retracting side.
-        table = np.array(sides)  # (n, side, constant)
-        self._extend = np.repeat(table[:, 0, :, None], 3, axis=2)
-        self._retract = np.repeat(table[:, 1, :, None], 3, axis=2)
-        self._metering = np.repeat(np.array(metering)[:, None], 3, axis=1)  # C_d √(2/ρ) A_m
+        # Per side, (n, 10, 3), for the extending and the retracting side: σ, C_d √(2/ρ) A_m,
+        # κ C_d √(2/ρ) A_m, 1 − κ², κ² (b/a)², −(a/b)³, a/b, −a/b, the direction ±1 and the
+        # end of stroke it drives into, signed as the direction (upper, −lower).
+        table = np.array(sides)  # (n, side, constant, 3)
+        self._extend = table[:, 0].copy()
+        self._retract = table[:, 1].copy()
         dead_zone = np.array([p.dead_zone for p in batch])
         self._opening_scale = 1.0 / (1.0 - dead_zone)  # (n, 3)
         self._opening_offset = dead_zone * self._opening_scale
@@ -342,6 +343,7 @@ class HydraulicCircuit:
         self._pump = pump[:, None]  # Q_p [m³/s], (n, 1)
         self._relief = relief[:, None]  # P_r [Pa], (n, 1)
         self._tank = np.array([p.tank_pressure for p in batch])[:, None]  # P_T [Pa], (n, 1)
+        self._pump_cell = self._pump[:, :, None].copy()  # (n, 1, 1)
 
         # Per simulation, by column: the nodes [0, ν (3, sorted), P_r, P_r], g at them
         # [−Q_p, g (4), 0] and the tolerance [10⁻¹³ Q_p (4), ∞, ∞]. Row r of flat[_gather + j]
@@ -358,10 +360,15 @@ class HydraulicCircuit:
         self._flat = self._table.reshape(-1)
         start = 18 * np.arange(n)
         self._gather = np.stack([start, start + 1, start + 6, start + 7,
-                                 start + 12])[:, :, None]  # (5, n, 1)
-        self._coefficient = np.zeros((n, 1, 4))  # per orifice: 3 cylinders, the centre
-        self._offset = np.zeros((n, 4, 1))
-        self._roots = np.zeros((2, n, 4, 1))  # √(k₂ + w²) and its inverse, per orifice
+                                 start + 12])[:, :, None, None]  # (5, n, 1, 1)
+        # Per orifice (3 cylinders, the centre passage): the gain above and below its node,
+        # its load pressure (the centre's is 0) and its node (the centre's is −∞: it never
+        # changes regime); √(k₂ + w²) and its inverse.
+        self._upper_gain = np.zeros((n, 4))
+        self._lower_gain = np.zeros((n, 4))
+        self._load = np.zeros((n, 4))
+        self._node_row = np.full((n, 1, 4), -np.inf)
+        self._roots = np.zeros((2, n, 4, 1))
 
     def solve(self, s: ArrayLike, force: ArrayLike, stroke: ArrayLike) -> CircuitState:
         """Steady state of the circuit of each simulation.
@@ -384,7 +391,8 @@ class HydraulicCircuit:
 
     def _solve(self, s: Vector, force: Vector, stroke: Vector) -> CircuitState:
         extend = s >= _ZERO
-        sigma, kappa, one_minus, outlet_factor, cavitation_ratio, area_ratio = np.where(
+        (sigma, metering, kappa_metering, one_minus, outlet_factor, cavitation_ratio,
+         area_ratio, outlet_ratio, direction, end) = np.where(
             extend[:, None, :], self._extend, self._retract).transpose(1, 0, 2)
         opening = np.minimum(
             np.maximum(np.abs(s) * self._opening_scale - self._opening_offset, _ZERO), _ONE)
@@ -394,72 +402,77 @@ class HydraulicCircuit:
             np.copyto(centre, power(closing), where=rows)
         inverse = np.reciprocal(centre)
         inverse *= inverse
-        # C_d √(2/ρ) A_eff, (n, 1)
-        bypass = self._bypass_gain / np.sqrt(inverse.sum(axis=1, keepdims=True))
-        at_end = np.where(extend, stroke >= self._upper, stroke <= self._lower)
-        at_end &= opening > _ZERO  # a centred spool drives into no end
-        gain = np.where(at_end, _ZERO, self._metering * opening)  # c, (n, 3)
-        load = sigma * force  # P_L, (n, 3)
-        overrun = load < _ZERO
-        node = np.where(overrun, -load * cavitation_ratio, load)  # ν
-        moving = gain > _ZERO
-        np.multiply(np.minimum(np.maximum(node, _ZERO), self._relief), moving, out=self._nodes)
-        node = self._nodes.copy()
+        # Orifice 3 is the centre passage: C_d √(2/ρ) A_eff in both regimes, P_L = 0.
+        upper_gain, lower_gain, load = self._upper_gain, self._lower_gain, self._load
+        np.divide(self._bypass_gain,
+                  np.sqrt(inverse[:, 0:1] + inverse[:, 1:2] + inverse[:, 2:3]),
+                  out=upper_gain[:, 3:])
+        lower_gain[:, 3:] = upper_gain[:, 3:]
+        # At the end the spool drives into (stroke ≥ upper, or −stroke ≥ −lower), an open
+        # valve meters nothing.
+        at_end = (stroke * direction >= end) & (opening > _ZERO)
+        opening = np.where(at_end, _ZERO, opening)
+        gain = metering * opening  # c, (n, 3)
+        np.multiply(kappa_metering, opening, out=upper_gain[:, :3])  # κ c, for Π ≥ ν
+        np.multiply(sigma, force, out=load[:, :3])  # P_L
+        cylinder_load = load[:, :3]
+        overrun = cylinder_load < _ZERO
+        np.multiply(gain, overrun, out=lower_gain[:, :3])  # c of the make-up regime, Π < ν
+        node = np.minimum(np.maximum(cylinder_load, cylinder_load * cavitation_ratio),
+                          self._relief)  # ν: P_L, or −P_L (a/b)³ if < 0, at most P_r
+        self._nodes[:] = node
         self._nodes.sort(axis=1)
-        upper_gain = kappa * gain  # κ c, for Π ≥ ν
-        lower_gain = gain * overrun  # c of the make-up regime, for Π < ν
+        self._node_row[:, 0, :3] = node
 
         # g at the nodes (sorted ν, P_r) and the bracket index j of each row.
-        at = self._at
-        flows = np.where(node[:, None, :] < at,
-                         upper_gain[:, None, :]
-                         * np.sqrt(np.maximum(at - load[:, None, :], _ZERO)),
-                         lower_gain[:, None, :] * np.sqrt(at))  # (n, 4, 3)
-        np.subtract(flows.sum(axis=2) + bypass * np.sqrt(at[:, :, 0]), self._pump,
-                    out=self._excess)
+        at = self._at  # (n, 4, 1)
+        flows = np.where(self._node_row < at,
+                         upper_gain[:, None, :] * np.sqrt(np.maximum(at - load[:, None, :],
+                                                                     _ZERO)),
+                         lower_gain[:, None, :] * np.sqrt(at))  # (n, 4 nodes, 4 orifices)
+        np.subtract(flows[:, :, 0] + flows[:, :, 1] + flows[:, :, 2] + flows[:, :, 3],
+                    self._pump, out=self._excess)
         negative = self._excess < _ZERO
-        j = negative.argmin(axis=1)[:, None]  # the first g ≥ 0
-        j[negative[:, 3]] = 4  # g(P_r) < 0: relief
-        a, b, excess_a, excess_b, tolerance = self._flat[self._gather + j]  # (n, 1) each
+        # The first g ≥ 0; 4 (relief) if g(P_r) < 0.
+        j = negative.argmin(axis=1)[:, None, None] + 4 * negative[:, 3:, None]
+        a, b, excess_a, excess_b, tolerance = self._flat[self._gather + j]  # (n, 1, 1) each
 
-        # Newton in w on [A, B], Π = A + w² (see the class docstring).
-        upper = node < b
-        coefficient, offset = self._coefficient, self._offset
-        coefficient[:, 0, :3] = np.where(upper, upper_gain, lower_gain)
-        coefficient[:, 0, 3:] = bypass
-        offset[:, :3, 0] = np.maximum(a - load * upper, _ZERO)
-        offset[:, 3] = a
+        # Newton in w on [A, B], Π = A + w² (see the class docstring); (n, 1, 1) per row.
+        upper = self._node_row[:, 0] < b[:, 0]  # (n, 4); the centre's node is −∞
+        coefficient = np.where(upper, upper_gain, lower_gain)[:, None, :]  # (n, 1, 4)
+        offset = np.maximum(a[:, 0] - load * upper, _ZERO)[:, :, None]  # (n, 4, 1)
         w_max = np.sqrt(b - a)
         w = w_max * excess_a / (excess_a - excess_b)  # 0 for relief rows (w_max = 0)
-        roots = self._roots
+        roots, pump = self._roots, self._pump_cell
         for _ in range(_MAX_NEWTON):
-            np.sqrt(offset + (w * w)[:, :, None], out=roots[0])
+            np.sqrt(offset + w * w, out=roots[0])
             np.reciprocal(roots[0], out=roots[1])
             flow_sums = np.matmul(coefficient, roots)  # g + Q_p, g'/w: (2, n, 1, 1)
-            excess = flow_sums[0, :, 0] - self._pump
+            excess = flow_sums[0] - pump
             still = np.abs(excess) > tolerance
             if not np.count_nonzero(still):
                 break
-            step = w - excess / (w * flow_sums[1, :, 0])
-            np.copyto(w, np.minimum(step, w_max), where=still)
-        supply = np.minimum(a + w * w, b)  # Π, (n, 1)
+            np.copyto(w, np.minimum(w - excess / (w * flow_sums[1]), w_max), where=still)
+        supply = np.minimum(a + w * w, b)[:, 0]  # Π, (n, 1)
 
         # Each cylinder in its regime at Π: flows and chamber pressures. A closed one takes
         # the regime of its load's sign with D = 0: the trapped chambers' convention.
-        regime = (upper & moving) | ~overrun  # both chambers at or above tank
-        drop = np.maximum(supply - load, _ZERO)  # D
-        outlet_overrun = -load * area_ratio  # π_out = −f/b of the make-up regime
-        inflow = np.where(regime, upper_gain * np.sqrt(drop),
+        moving = gain > _ZERO
+        regime = (upper[:, :3] & moving) | ~overrun  # both chambers at or above tank
+        drop = np.maximum(supply - cylinder_load, _ZERO)  # D
+        outlet_overrun = cylinder_load * outlet_ratio  # π_out = −f/b of the make-up regime
+        inflow = np.where(regime, upper_gain[:, :3] * np.sqrt(drop),
                           area_ratio * gain * np.sqrt(outlet_overrun))  # a v
-        metered = np.where(regime, inflow, np.minimum(gain * np.sqrt(supply), inflow))
+        root = np.sqrt(supply)
+        metered = np.where(regime, inflow, np.minimum(gain * root, inflow))
         drop *= moving
-        inlet = np.where(regime, np.maximum(load + one_minus * drop, _ZERO), _ZERO)
+        inlet = np.where(regime, np.maximum(cylinder_load + one_minus * drop, _ZERO), _ZERO)
         outlet = np.where(regime, outlet_factor * drop, outlet_overrun)
-        np.copyto(inlet, np.maximum(supply, load), where=at_end)
+        np.copyto(inlet, np.maximum(supply, cylinder_load), where=at_end)
         np.copyto(outlet, _ZERO, where=at_end)
-        bypass_flow = bypass * np.sqrt(supply)
-        relief_flow = (self._pump - (metered.sum(axis=1, keepdims=True) + bypass_flow)) * (
-            j == 4)
+        bypass_flow = upper_gain[:, 3:] * root
+        relief_flow = (self._pump - (metered[:, 0:1] + metered[:, 1:2] + metered[:, 2:3]
+                                     + bypass_flow)) * (j[:, 0] == 4)
         tank = self._tank
         return CircuitState(
             (tank + supply).reshape(self.n),
