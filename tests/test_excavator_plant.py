@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from dtdc_twin import scenario
-from dtdc_twin.assemble import simulate_batch
+from dtdc_twin.assemble import assemble, simulate_batch
+from dtdc_twin.errors import ScenarioError
 from dtdc_twin.machines.excavator import build_plant, names
 from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
 from dtdc_twin.machines.excavator.model import build_model, set_configuration, start_at_rest
@@ -149,3 +150,17 @@ def test_hold_drifts_less_than_a_micrometre_from_t0_at_any_payload() -> None:
         tip = trajectory["truth/tip"][:, :2]
         assert np.linalg.norm(tip - tip[0], axis=1).max() < 1e-6  # [m]
         assert trajectory.status == "converged"
+
+
+def test_a_pose_the_cylinders_cannot_hold_is_refused() -> None:
+    """Raised and stretched out with 2 kg in the bucket the boom would need 236 N, more than
+    its 201 N (10 bar on the piston): no equilibrium to start in, one line naming the key."""
+    sc = scenario.load(EXCAVATOR / "hold_payload.yaml",
+                       ["plant.payload_mass=2", "plant.q0=[0.83, -0.9, -0.32]"])
+    with pytest.raises(ScenarioError, match=r"plant\.q0: the cylinders cannot hold this pose "
+                       r"at rest: they would need \[23\d\.\d, .* N, beyond their force "
+                       r"range \[\[-150\.8, 201\.1\].*\(q0 = \[0\.83, -0\.9, -0\.32\] rad, "
+                       r"payload 2\.0 kg\)"):
+        assemble(sc, "hold.yaml")
+    assemble(scenario.load(EXCAVATOR / "hold_payload.yaml",
+                           ["plant.payload_mass=0.2", "plant.q0=[0.83, -0.9, -0.32]"]), "hold")

@@ -29,8 +29,9 @@ class ExcavatorPlantConfig(Strict):
 
     payload_mass [kg] in the bucket; q0 hinge angles [rad] (None: the `home` keyframe);
     hydraulics: overrides of `HydraulicParams` fields (pump_flow [m³/s], relief_pressure
-    [Pa], dead_zone (3,), servo_time_constant [s], …); hydraulic_substeps: hydraulic updates
-    per control period; load_time_constant: pressure build-up lag [s]."""
+    [Pa above tank], tank_pressure and vapour_pressure [Pa, absolute], dead_zone (3,),
+    servo_time_constant [s], …); hydraulic_substeps: hydraulic updates per control period;
+    load_time_constant: pressure build-up lag [s]."""
 
     kind: Literal["excavator"]
     payload_mass: Annotated[float, Field(ge=0.0, le=2.0)] = 0.0

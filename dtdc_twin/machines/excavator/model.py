@@ -135,7 +135,8 @@ def start_at_rest(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
     Ends with ``mj_forward``. Returns the cylinder forces F [N], (3,).
 
     Raises:
-        ModelError: if no equilibrium is found (e.g. a force beyond the actuator's range).
+        ModelError: if a cylinder would need a force beyond its actuator's force range (the
+            relief pressure on its piston or annulus), or no equilibrium is found.
     """
     mujoco.mj_forward(m, d)
     actuators = [m.actuator(name) for name in names.ACTUATORS]
@@ -143,7 +144,13 @@ def start_at_rest(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
     act = np.array([a.actadr[0] for a in actuators])
     gain = np.array([a.gainprm[0] for a in actuators])
     strokes = d.qpos[qpos[3:]]
-    d.act[act] = strokes + static_cylinder_forces(m, d) / gain
+    rigid = static_cylinder_forces(m, d)
+    ranges = np.array([a.forcerange for a in actuators])
+    if np.any(rigid < ranges[:, 0]) or np.any(rigid > ranges[:, 1]):
+        raise ModelError(f"the cylinders cannot hold this pose at rest: they would need "
+                         f"{np.round(rigid, 1).tolist()} N, beyond their force range "
+                         f"{np.round(ranges, 1).tolist()} N")
+    d.act[act] = strokes + rigid / gain
 
     def residual(x: np.ndarray) -> np.ndarray:
         d.qpos[qpos], d.act[act] = x[:6], x[6:]
@@ -163,12 +170,12 @@ def start_at_rest(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
         x = x - np.linalg.lstsq(jacobian, r, rcond=None)[0]
         r = residual(x)
     forces = np.asarray(d.actuator_force[[a.id for a in actuators]])
-    ranges = np.array([a.actrange for a in actuators])
-    if (np.abs(r).max() > _SETTLE_TOLERANCE or np.any(d.act[act] < ranges[:, 0])
-            or np.any(d.act[act] > ranges[:, 1])):
-        raise ModelError(f"no static equilibrium: the cylinders would need more than their "
-                         f"force range (forces {np.round(forces, 1)} N, largest qacc "
-                         f"{np.abs(r).max():.3g})")
+    strokes = np.array([a.actrange for a in actuators])
+    if (not np.abs(r).max() <= _SETTLE_TOLERANCE or np.any(d.act[act] < strokes[:, 0])
+            or np.any(d.act[act] > strokes[:, 1])):
+        raise ModelError(f"no static equilibrium at rest found (largest qacc "
+                         f"{np.abs(r).max():.3g}, cylinder forces "
+                         f"{np.round(forces, 1).tolist()} N)")
     return forces
 
 

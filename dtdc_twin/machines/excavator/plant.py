@@ -135,7 +135,9 @@ class ExcavatorPlant(MujocoPlant):
                 set_configuration(m, d, self.q0[i])
                 start_at_rest(m, d)
             except ModelError as exc:
-                raise ParameterError("q0", str(exc), simulation=i) from None
+                raise ParameterError("q0", f"{exc} (q0 = {self.q0[i].tolist()} rad, "
+                                     f"payload {self.payload_mass[i]} kg)",
+                                     simulation=i) from None
             self.qpos[i], self.qvel[i], self._act[i] = d.qpos, d.qvel, d.act
         self.servos.reset()
 
