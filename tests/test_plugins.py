@@ -464,5 +464,7 @@ def test_a_plugin_runs_the_excavator_with_its_analysis() -> None:
         tr = simulate(scenario.load(path, ["controller={kind: closed}", "duration=1"]))
     finally:
         plugins.unregister("closed")
-    assert tr.status == "completed" and tr["control"].shape == (51, 3)
-    assert tr.metrics["peak_path_error"] < 1e-3  # [m]: closed valves hold the arm
+    # the arm starts in static equilibrium and closed valves hold it: within tolerance
+    # from the first sample on
+    assert tr.status == "converged" and tr["control"].shape == (51, 3)
+    assert tr.metrics["peak_path_error"] < 1e-9  # [m]: closed valves hold the arm
