@@ -3,7 +3,7 @@ on the two-link arm, against the paper's K = 0 (sections of `dtdc-twin report`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from dtdc_twin import scenario
@@ -36,6 +36,16 @@ def _sweep(name: str, overrides: Sequence[str], grid: dict[str, list[Any]]
     return sweep(scenario.load(TL / f"{name}.yaml", list(overrides)), grid, "report")
 
 
+def after(row: Mapping[str, Any]) -> float:
+    """The larger joint's peak |q − q_d| after the transient [rad] (both joints in rad)."""
+    return max(float(row["peak_error_after_q1"]), float(row["peak_error_after_q2"]))
+
+
+def peak_torque(row: Mapping[str, Any]) -> float:
+    """The larger joint's peak torque [N·m]."""
+    return max(float(row["control_peak_tau1"]), float(row["control_peak_tau2"]))
+
+
 def two_link_design(report: Report) -> None:
     """Payload robustness of K = 0 and the designed K, released or held; then the same
     under sensor noise and quantization, over the design bandwidth."""
@@ -52,11 +62,11 @@ def two_link_design(report: Report) -> None:
     table = []
     for label, name, overrides in ARM_VARIANTS:
         rows = _sweep(name, overrides, {"plant.payload_mass": list(PAYLOADS)})
-        zero = rows[0]["peak_error_after"]
-        table += [(label, r["plant.payload_mass"], r["status"], r["peak_error_after"],
-                   r["peak_error_after"] / zero, r["control_peak"]) for r in rows]
-    report.table(["variant", "payload [kg]", "status", "error after 3 s [rad]",
-                  "ratio to 0 kg", "peak torque [N·m]"], table)
+        zero = after(rows[0])
+        table += [(label, r["plant.payload_mass"], r["status"], after(r), after(r) / zero,
+                   peak_torque(r)) for r in rows]
+    report.table(["variant", "payload [kg]", "status", "error after 3 s [rad], larger joint",
+                  "ratio to 0 kg", "peak torque [N·m], larger joint"], table)
     report.text("Under sensor noise (σ [rad]) and quantization (step [rad]): error after "
                 "3 s [mrad] at 0 kg / 300 kg, for K = 0 and the design bandwidth ω [rad/s]:")
     sensors = [("sensors.noise_std", v) for v in NOISE] + [
@@ -79,7 +89,8 @@ def two_link_design(report: Report) -> None:
     report.table(["sensors", "K = 0", *(f"ω = {w:g}" for w in BANDWIDTHS)],
                  [(f"{key.split('.')[1]} {value:g}", *cells[(key, value)])
                   for key, value in sensors])
-    plot_heatmap(heat, "controller.error_bandwidth", "sensors.noise_std", "peak_error_after",
+    plot_heatmap([{**r, "error_after": after(r)} for r in heat], "controller.error_bandwidth",
+                 "sensors.noise_std", "error_after",
                  report.figure("two_link_design_noise.png", "error against ω and noise"),
                  "two-link, 0 kg: error after 3 s [rad] against ω and the sensor noise")
 
@@ -87,5 +98,5 @@ def two_link_design(report: Report) -> None:
 def _mrad(row: dict[str, Any]) -> str:
     if str(row["status"]).startswith(("diverged", "error")):
         return str(row["status"])
-    value = f"{1e3 * float(row['peak_error_after']):.2f}"
+    value = f"{1e3 * after(row):.2f}"
     return value if row["status"] == "converged" else f"{value} ({row['status']})"

@@ -57,7 +57,7 @@ def test_levelling_metrics_and_their_units() -> None:
         100 * m["peak_reversal_speed_error"] / 40.0)
     assert m["rms_plateau_speed_error"] < m["peak_plateau_speed_error"]
     hold = simulate(scenario.load(EXCAVATOR / "hold_payload.yaml"))
-    assert not set(LEVELLING_UNITS) & set(hold.metrics)  # no stroke, no levelling figures
+    assert all(np.isnan(hold.metrics[k]) for k in LEVELLING_UNITS)  # no stroke: undefined
 
 
 def _crossing(**kwargs: float) -> DeadZoneCrossing:

@@ -32,8 +32,8 @@ def test_every_shipped_scenario_loads_and_assembles(path: Path) -> None:
      "uncertainty, seed, start)"),
     ("controller.kind=lqr", "--set controller.kind=lqr: controller.kind: unknown kind "
      "'lqr' (allowed: dt_tdc, continuous_tdc, naive_tdc)"),
-    ("period=fast", "--set period=fast: period: must be a valid number, unable to parse "
-     "string as a number, got 'fast'"),
+    ("period=fast", "--set period=fast: period: 'fast': unknown unit 'fast': expected a time "
+     "as a number in s or with a unit (e.g. '20 ms')"),
     ("period=-0.1", "--set period=-0.1: period: must be greater than 0"),
     ("duration=0.01", "--set duration=0.01: duration: must be at least one period (0.04 s)"),
     ("reference.time_constant=[1, 0]",
@@ -78,7 +78,8 @@ def test_a_combination_the_machine_cannot_run_cannot_be_written() -> None:
     with pytest.raises(ScenarioError, match=r"joystick\.max_cylinder_speed: must be positive"):
         scenario.load(excavator, ["joystick={max_cylinder_speed: -1}"])
     with pytest.raises(ScenarioError, match=r"controller\.kp: unknown key in controller "
-                       r"\(allowed: gain, error_poles, error_bandwidth, kind, characteristic\)"):
+                       r"\(allowed: gain, error_poles, error_bandwidth, kind, characteristic, "
+                       r"crossing\)"):
         scenario.load(excavator, ["controller.kp=0.5"])
     with pytest.raises(ScenarioError, match=r"reference\.kind: unknown kind 'second_order' "
                        r"\(allowed: first_order\)"):

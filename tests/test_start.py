@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from dtdc_twin import scenario
-from dtdc_twin.assemble import simulate, simulate_batch
+from dtdc_twin.assemble import simulate, simulate_batch, spec_of
+from dtdc_twin.design_report import after
 from dtdc_twin.errors import ScenarioError
 from dtdc_twin.metrics import summarize
 from dtdc_twin.paths import SCENARIOS_DIR
@@ -49,8 +50,8 @@ def test_a_hold_settles_the_estimate_before_the_reference_starts() -> None:
                                atol=0.02 * np.abs(truth).max())
     assert np.all(held.t >= 0.0) and held.t[0] == 0.0 and len(held.t) == len(released.t)
     assert np.abs(held["error"][0]).max() > 0.0  # the sag during the hold is kept
-    after_released = summarize(released, released_sc.metrics).peak_error_after
-    after_held = summarize(held, held_sc.metrics).peak_error_after
+    after_released = after(summarize(released, released_sc.metrics, spec_of(released_sc)).values)
+    after_held = after(summarize(held, held_sc.metrics, spec_of(held_sc)).values)
     assert after_held < 0.85 * after_released
 
 

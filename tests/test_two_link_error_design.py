@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from dtdc_twin import scenario
-from dtdc_twin.assemble import simulate_batch
+from dtdc_twin.assemble import simulate_batch, spec_of
+from dtdc_twin.design_report import after
 from dtdc_twin.metrics import summarize
 from dtdc_twin.paths import SCENARIOS_DIR
 
@@ -24,9 +25,9 @@ def errors_after(path: object, *overrides: str, payloads: tuple[int, ...] = PAYL
            for m in payloads]
     out = []
     for sc, tr in zip(scs, simulate_batch(scs), strict=True):
-        summary = summarize(tr, sc.metrics)
+        summary = summarize(tr, sc.metrics, spec_of(sc))
         assert summary.status == "converged", (sc.plant.payload_mass, overrides)
-        out.append(summary.peak_error_after)
+        out.append(after(summary.values))
     return np.array(out)
 
 
@@ -67,7 +68,7 @@ def test_the_gain_stops_paying_under_heavy_sensor_noise() -> None:
     k0 = errors_after(PAPER, heavy, payloads=(0,))[0]
     slow = errors_after(DESIGNED, heavy, "controller.error_bandwidth=3", payloads=(0,))[0]
     scs = [scenario.load(DESIGNED, [heavy, "controller.error_bandwidth=9"])]
-    fast = summarize(simulate_batch(scs)[0], scs[0].metrics).peak_error_after
+    fast = after(summarize(simulate_batch(scs)[0], scs[0].metrics, spec_of(scs[0])).values)
     assert fast > 1.5 * k0 and fast > 2 * slow
     light = "sensors.noise_std=1e-4"
     assert errors_after(DESIGNED, light, payloads=(300,))[0] < errors_after(

@@ -64,20 +64,18 @@ def windows(command: NDArray[np.float64], settle: int
 def levelling_metrics(trajectory: Trajectory, reference: LinearReference,
                       path: NDArray[np.float64]) -> dict[str, float]:
     """The levelling figures of merit (`LEVELLING_UNITS`) of a run whose commanded path
-    error (x, z [m], φ [rad]) per sample is `path`; those whose window is empty are left
-    out (no stroke, no plateau, no reversal)."""
+    error (x, z [m], φ [rad]) per sample is `path`; NaN where their window is empty (no
+    stroke, no plateau, no reversal), as a failed run's control figures are."""
     command = trajectory["input"]
     stroke, plateau, reversal = windows(command, settling_samples(reference))
-    out: dict[str, float] = {}
-    if not stroke.any():
-        return out
-    height = 1e3 * path[stroke, 1]
-    out["peak_stroke_height_error"] = float(np.max(np.abs(height)))
-    out["rms_stroke_height_error"] = float(np.sqrt(np.mean(height**2)))
-    out["peak_stroke_bucket_angle_drift"] = float(np.degrees(np.max(np.abs(path[stroke, 2]))))
+    out = dict.fromkeys(LEVELLING_UNITS, math.nan)
+    if stroke.any():
+        height = 1e3 * path[stroke, 1]
+        out["peak_stroke_height_error"] = float(np.max(np.abs(height)))
+        out["rms_stroke_height_error"] = float(np.sqrt(np.mean(height**2)))
+        out["peak_stroke_bucket_angle_drift"] = float(np.degrees(np.max(np.abs(
+            path[stroke, 2]))))
     commanded = float(np.max(np.hypot(command[:, 0], command[:, 1])))
-    if commanded == 0.0:
-        return out
     error = trajectory["error"]
     speed_error = np.hypot(error[:, 0], error[:, 1])
     if plateau.any():
