@@ -1,5 +1,6 @@
-"""The report's sections beyond the paper: the designed error feedback K and the start-up
-on the two-link arm, against the paper's K = 0 (sections of `dtdc-twin report`)."""
+"""The report's sections beyond the paper, against the paper's own law: the designed error
+feedback K and the start-up on the two-link arm; the excavator's levelling pass, where its
+reversal's spike comes from and the dead-zone crossing (sections of `dtdc-twin report`)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,12 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from dtdc_twin import scenario
-from dtdc_twin.assemble import simulate_batch, spec_of
+from dtdc_twin.assemble import assemble, simulate_batch, spec_of
+from dtdc_twin.config import UniformUncertainty
+from dtdc_twin.machines.excavator.kinematics import ExcavatorGeometry
+from dtdc_twin.machines.excavator.model import build_model
+from dtdc_twin.machines.excavator.names import HINGES
+from dtdc_twin.machines.excavator.reversal import spike_breakdown
 from dtdc_twin.paths import SCENARIOS_DIR
 from dtdc_twin.plots import plot_heatmap, plot_runs
 from dtdc_twin.sweep import sweep
@@ -15,7 +21,7 @@ from dtdc_twin.sweep import sweep
 if TYPE_CHECKING:
     from dtdc_twin.report import Report
 
-TL = SCENARIOS_DIR / "two_link"
+TL, EX = SCENARIOS_DIR / "two_link", SCENARIOS_DIR / "excavator"
 PAYLOADS = (0, 100, 300, 600, 1000)
 #: The hold of the held starts [s]: four times the 1.9 s of K = 0's slow error pole.
 HOLD = "start={hold: 8.0}"
@@ -100,3 +106,79 @@ def _mrad(row: dict[str, Any]) -> str:
         return str(row["status"])
     value = f"{1e3 * after(row):.2f}"
     return value if row["status"] == "converged" else f"{value} ({row['status']})"
+
+
+#: The levelling variants: label, scenario stem (``_0kg`` / ``_payload`` appended), overrides.
+LEVELLING_VARIANTS = (
+    ("paper's law (K = 0, no extras)", "levelling_dt_tdc", ()),
+    ("paper's law, held 1 s", "levelling_dt_tdc", ("start={hold: 1.0}",)),
+    ("paper's law, ideal servo (truth changed)", "levelling_dt_tdc",
+     ("plant.hydraulics.servo_time_constant=0.001", "plant.hydraulics.servo_rate_limit=1e4")),
+    ("dead-zone crossing, 1 /s", "levelling_dt_tdc_crossing", ()),
+    ("dead-zone crossing, 1 /s, K: pole 0.5", "levelling_dt_tdc_crossing",
+     ("controller.error_poles=[0.5]",)),
+)
+LEVELLING_FIGURES = ("peak_reversal_speed_error_ratio", "peak_reversal_speed_error",
+                     "peak_plateau_speed_error", "rms_plateau_speed_error",
+                     "peak_stroke_height_error", "rms_stroke_height_error",
+                     "peak_stroke_bucket_angle_drift")
+#: The hydraulic variations of the robustness check: key, low, high.
+VARIATIONS = (("plant.payload_mass", 0.0, 0.2), ("plant.hydraulics.pump_flow", 6.67e-6, 1e-5),
+              ("plant.hydraulics.servo_time_constant", 0.03, 0.06))
+
+
+def excavator_levelling(report: Report) -> None:
+    """The levelling pass: the paper's law against the dead-zone crossing, empty and with
+    0.2 kg; where the reversal's spike comes from; the same over hydraulic variations."""
+    report.section("Beyond the paper: the levelling pass's reversal through the dead zone",
+                   "Bucket-speed error |(V_x, V_z) − (V_x, V_z)_d| at the reversal and on the "
+                   "plateaus [% of the 40 mm/s commanded], cutting-edge height error over the "
+                   "stroke [mm], bucket angle drift [deg] (`levelling.py`).")
+    table, runs = [], {}
+    for label, stem, overrides in LEVELLING_VARIANTS:
+        scs = [scenario.load(EX / f"{stem}_{p}.yaml", list(overrides)) for p in ("0kg", "payload")]
+        for payload, sc, tr in zip(("0", "0.2"), scs, simulate_batch(scs), strict=True):
+            runs[(label, payload)] = (sc, tr)
+            table.append((label, payload, tr.status, *(tr.metrics[k] for k in LEVELLING_FIGURES)))
+    report.table(["variant", "payload [kg]", "status", "reversal [%]", "reversal [mm/s]",
+                  "plateau peak [%]", "plateau RMS [%]", "height peak [mm]", "height RMS [mm]",
+                  "bucket drift [deg]"], table)
+    plot_runs([(f"{label}, 0.2 kg", runs[(label, "0.2")][1]) for label in
+               (LEVELLING_VARIANTS[0][0], LEVELLING_VARIANTS[3][0])],
+              report.figure("levelling_crossing.png", "the paper's law and the crossing"),
+              spec_of(runs[(LEVELLING_VARIANTS[0][0], "0")][0]).views)
+    report.text("Where the spike comes from: at its peak, each cylinder's part of the error "
+                "along it [mm/s] (`reversal.py`), and how long each stood while asked to move "
+                "during the reversal [s]:")
+    geometry = ExcavatorGeometry.from_model(build_model())
+    rows = []
+    for label in (LEVELLING_VARIANTS[0][0], LEVELLING_VARIANTS[3][0]):
+        for payload in ("0", "0.2"):
+            sc, tr = runs[(label, payload)]
+            b = spike_breakdown(tr, geometry, assemble(sc).reference)
+            rows.append((label, payload, b["time"], b["error"], *(b[c] for c in HINGES),
+                         b["rest"], *(b[f"{c}_standing"] for c in HINGES)))
+    report.table(["variant", "payload [kg]", "at [s]", "error [mm/s]", "boom", "stick",
+                  "bucket", "rest", "boom stood [s]", "stick stood [s]", "bucket stood [s]"],
+                 rows)
+    uncertain = [UniformUncertainty(key=k, kind="uniform", low=lo, high=hi)
+                 for k, lo, hi in VARIATIONS]
+    report.text("Over 16 draws of payload (0–0.2 kg), pump flow (±20 %) and servo time "
+                "constant (30–60 ms), seed 0, the mean and the worst:")
+    rows = []
+    for label, stem in ((LEVELLING_VARIANTS[0][0], "levelling_dt_tdc"),
+                        (LEVELLING_VARIANTS[3][0], "levelling_dt_tdc_crossing")):
+        done = sweep(scenario.load(EX / f"{stem}_0kg.yaml"), {}, "report", samples=16,
+                     uncertain=uncertain)
+        values = {k: [float(r[k]) for r in done] for k in
+                  ("peak_reversal_speed_error_ratio", "peak_stroke_height_error",
+                   "rms_plateau_speed_error")}
+        rows.append((label, sum(r["status"] == "converged" for r in done),
+                     *(f(v) for v in values.values() for f in (_mean, max))))
+    report.table(["variant", "converged of 16", "reversal mean [%]", "reversal worst [%]",
+                  "height mean [mm]", "height worst [mm]", "plateau RMS mean [%]",
+                  "plateau RMS worst [%]"], rows)
+
+
+def _mean(values: Sequence[float]) -> float:
+    return float(sum(values) / len(values))

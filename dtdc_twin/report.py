@@ -15,7 +15,7 @@ import numpy as np
 
 from dtdc_twin import scenario
 from dtdc_twin.assemble import simulate_batch, spec_of
-from dtdc_twin.design_report import two_link_design
+from dtdc_twin.design_report import excavator_levelling, two_link_design
 from dtdc_twin.machines.excavator import build_plant
 from dtdc_twin.machines.excavator.characteristic import SHIPPED, ValveCharacteristic
 from dtdc_twin.machines.excavator.config import ExcavatorPlantConfig
@@ -183,7 +183,7 @@ def excavator(report: Report) -> None:
                    r["peak_bucket_angle_drift"]) for r in rows])
 
 
-SECTIONS = (first_order, two_link, two_link_design, excavator)
+SECTIONS = (first_order, two_link, two_link_design, excavator, excavator_levelling)
 
 
 def generate(out: Path, progress: Callable[[str], None] = lambda _: None) -> Path:

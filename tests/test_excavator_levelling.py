@@ -146,19 +146,47 @@ def test_the_reversal_spike_breaks_down_into_the_cylinders_parts() -> None:
 
 @pytest.fixture(scope="module")
 def levelling() -> dict[str, list[dict[str, float]]]:
-    """The paper's law and the crossing, empty and with 0.2 kg: their metrics."""
+    """The paper's law and the shipped crossing, empty and with 0.2 kg: their metrics."""
     out = {}
-    for label, overrides in (("paper", []), ("crossing", ["controller.crossing={rate: 1.0}"])):
-        scs = [scenario.load(EXCAVATOR / f"levelling_dt_tdc_{p}.yaml", overrides)
-               for p in ("0kg", "payload")]
+    for label, stem in (("paper", "levelling_dt_tdc"), ("crossing", "levelling_dt_tdc_crossing")):
+        scs = [scenario.load(EXCAVATOR / f"{stem}_{p}.yaml") for p in ("0kg", "payload")]
         out[label] = [dict(tr.metrics) for tr in simulate_batch(scs)]
     return out
 
 
+def test_the_papers_law_spikes_at_the_reversal(
+        levelling: dict[str, list[dict[str, float]]]) -> None:
+    """More than half the commanded speed empty, more than all of it with 0.2 kg."""
+    empty, payload = levelling["paper"]
+    assert empty["peak_reversal_speed_error_ratio"] > 50.0
+    assert payload["peak_reversal_speed_error_ratio"] > 90.0
+
+
 def test_the_crossing_lowers_the_reversal_spike_and_the_height_error(
         levelling: dict[str, list[dict[str, float]]]) -> None:
+    """Reversal spike and height error below 0.85× the paper's law's (measured 0.66 and
+    0.52–0.72×), the plateaus' RMS error within 3 % for both."""
     for paper, crossing in zip(levelling["paper"], levelling["crossing"], strict=True):
         assert crossing["peak_reversal_speed_error_ratio"] < 0.85 * paper[
             "peak_reversal_speed_error_ratio"]
         assert crossing["peak_stroke_height_error"] < 0.85 * paper["peak_stroke_height_error"]
-        assert crossing["rms_plateau_speed_error"] < 1.2 * paper["rms_plateau_speed_error"]
+        assert max(paper["rms_plateau_speed_error"], crossing["rms_plateau_speed_error"]) < 3.0
+
+
+def test_the_crossing_helps_over_hydraulic_variations() -> None:
+    """Six draws of payload, pump flow and servo lag, the same for both laws: the crossing's
+    mean spike and worst height error are lower."""
+    rng = np.random.default_rng(2)
+    draws = [[f"plant.payload_mass={rng.uniform(0, 0.2):.3f}",
+              f"plant.hydraulics.pump_flow={rng.uniform(6.67e-6, 1e-5):.4e}",
+              f"plant.hydraulics.servo_time_constant={rng.uniform(0.03, 0.06):.4f}"]
+             for _ in range(6)]
+    figures = {}
+    for stem in ("levelling_dt_tdc", "levelling_dt_tdc_crossing"):
+        trs = simulate_batch([scenario.load(EXCAVATOR / f"{stem}_0kg.yaml", d) for d in draws])
+        assert all(tr.status == "converged" for tr in trs)
+        figures[stem] = np.array([[tr.metrics["peak_reversal_speed_error_ratio"],
+                                   tr.metrics["peak_stroke_height_error"]] for tr in trs])
+    paper, crossing = figures["levelling_dt_tdc"], figures["levelling_dt_tdc_crossing"]
+    assert crossing[:, 0].mean() < 0.85 * paper[:, 0].mean()
+    assert crossing[:, 1].max() < paper[:, 1].max()
