@@ -133,7 +133,8 @@ UNITS = ChannelUnits(
            "flow": ("m³/s",) * 6, "pressure": ("Pa",) * 7, "force": ("N",) * 3,
            "tip": ("m", "m", "rad"), "constraint": ("m",)},
     diagnostics={"setpoint": ("m/s",) * 3, "velocity": ("m/s",) * 3,
-                 "joystick_status": ("1",), "delta_hat": ("m/s²",) * 3, "w": ("m/s",) * 3})
+                 "joystick_status": ("1",), "delta_hat": ("m/s²",) * 3, "w": ("m/s",) * 3,
+                 "crossing": ("1",) * 3})
 
 VIEWS = (
     View("Bucket tip velocity vs joystick", ("tracked", "desired", "input"), "m/s"),
@@ -141,7 +142,8 @@ VIEWS = (
     View("Cylinder velocity: set point, measured, true, Γ(u) asked",
          ("controller/setpoint", "controller/velocity", "truth/cylinder_velocity",
           "controller/w"), "m/s"),
-    View("PWM command and spool", ("control", "truth/spool"), "1"),
+    View("PWM command and spool (and 1 while a dead-zone crossing runs)",
+         ("control", "truth/spool", "controller/crossing"), "1"),
     View("Tip path vs commanded", ("path/tip", "path/commanded"), "m"),
     View("Path error", ("path/error",), "m", "mm"),
     View("Bucket angle drift", ("path/error",), "rad"),
