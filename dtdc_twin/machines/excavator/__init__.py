@@ -142,7 +142,7 @@ VIEWS = (
     View("Cylinder velocity: set point, measured, true, Γ(u) asked",
          ("controller/setpoint", "controller/velocity", "truth/cylinder_velocity",
           "controller/w"), "m/s"),
-    View("PWM command and spool (and 1 while a dead-zone crossing runs)",
+    View("PWM command and spool",
          ("control", "truth/spool", "controller/crossing"), "1"),
     View("Tip path vs commanded", ("path/tip", "path/commanded"), "m"),
     View("Path error", ("path/error",), "m", "mm"),
