@@ -79,8 +79,14 @@ def test_a_start_from_standstill_ramps_from_inside_the_edge_until_it_moves() -> 
     assert commands[0] == pytest.approx(high - 0.1 + T)      # from inside the edge
     u, active, _ = crossing.step(np.array([[1e-3, 0.0, 0.0]]), ask, law)  # it moves
     assert not active.any() and u[0, 0] == 0.0                             # the law's again
+    crossing.step(still, 0 * ask, law)  # stopped
     u, active, _ = crossing.step(still, -ask, law)  # asked the other way, from +: a start
     assert active[0, 0] and u[0, 0] == pytest.approx(low + 0.1 - T)
+    crossing.reset(1)
+    crossing.step(still, ask, law)
+    crossing.step(np.array([[1e-3, 0.0, 0.0]]), ask, law)  # it moves: the law's
+    _, active, _ = crossing.step(still, 0.5 * ask, law)  # it stops as the set point dies
+    assert not active.any()  # the end of a stop is no start
 
 
 def test_no_crossing_while_moving_or_beyond_the_edge_and_the_law_wins_further_out() -> None:

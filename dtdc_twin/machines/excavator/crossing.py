@@ -11,12 +11,12 @@ while the cylinder stands, integrates w = Γ(u) through the flat part of Γ at
 (1 − a)(v_sp − v) per sample: the cylinder overshoots (edge nearer) or stands for several
 samples and then bursts out (edge farther).
 
-Here, when a set point asks a cylinder to move while it stands still with its command
-inside the identified dead zone, the command jumps to `margin` inside the edge in the asked
-direction and ramps outward at `rate` until the cylinder is seen moving that way (or the
-set point no longer asks); the DT-TDC takes over from the spool position a first-order
-servo model predicts, its δ estimate starting from that spool's Γ rather than from a
-wound-up w. The law stays the paper's everywhere else.
+Here, when a growing set point asks a cylinder to move while it stands still with its
+command inside the identified dead zone (a start, not the end of a stop), the command jumps
+to `margin` inside the edge in the asked direction and ramps outward at `rate` until the
+cylinder is seen moving that way (or the set point no longer asks); the DT-TDC takes over
+from the spool position a first-order servo model predicts, its δ estimate starting from
+that spool's Γ rather than from a wound-up w. The law stays the paper's everywhere else.
 """
 
 from __future__ import annotations
@@ -74,6 +74,7 @@ class DeadZoneCrossing:
         self._sign = np.zeros((n, 3))
         self._u = np.zeros((n, 3))
         self._spool = np.zeros((n, 3))
+        self._setpoint = np.zeros((n, 3))
 
     def step(self, v: Vector, setpoint: Vector, u_law: Vector
              ) -> tuple[Vector, NDArray[np.bool_], Vector]:
@@ -83,8 +84,10 @@ class DeadZoneCrossing:
         the DT-TDC should take as applied where they are."""
         sign = np.where(setpoint > ASKED, 1.0, np.where(setpoint < -ASKED, -1.0, 0.0))
         edge = np.where(sign > 0.0, self._high, self._low)
-        start = ((sign != 0.0) & (np.abs(v) < self.motion_threshold) & ~self.crossing
-                 & (sign * (self._u - edge) < 0.0))
+        growing = np.abs(setpoint) > np.abs(self._setpoint)  # a start, not a stop
+        self._setpoint = setpoint.copy()
+        start = ((sign != 0.0) & growing & (np.abs(v) < self.motion_threshold)
+                 & ~self.crossing & (sign * (self._u - edge) < 0.0))
         inner = edge - sign * self.margin
         self._ramp = np.where(start, np.where(sign * (self._u - inner) > 0.0, self._u, inner),
                               self._ramp)
