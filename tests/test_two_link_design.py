@@ -74,8 +74,10 @@ def test_manipulator_dt_tdc_rows_are_independent() -> None:
     arm, rng = PointMassArm.from_published(), np.random.default_rng(5)
     ref = LinearReference.second_order([2.0, 2.5], [2.0, 1.0], period=0.05,
                                        discretization="exact")
+    gain = np.zeros((4, 4))
+    gain[2:] = -0.1 * np.eye(4)[2:]  # inside range(B) = [0; D⁻¹]: the velocity rows
     controller = FiniteDifferenceState(
-        DiscreteTDC(manipulator_design_model(arm, U_MIN, U_MAX), ref, -0.1 * np.eye(4)))
+        DiscreteTDC(manipulator_design_model(arm, U_MIN, U_MAX), ref, gain))
     n, N = 7, 25
     q = np.array([0.5, -1.2]) + np.cumsum(
         rng.normal(size=(N, n, 2)) * np.geomspace(1e-3, 0.3, n)[None, :, None], axis=0)
