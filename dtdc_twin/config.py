@@ -9,6 +9,8 @@ written: it fails validation with the key and the allowed kinds. Times in second
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -28,6 +30,17 @@ class Strict(BaseModel):
     """Base of every scenario section: unknown keys are errors, values frozen, finite."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+@dataclass(frozen=True)
+class EntryDefaults:
+    """Metadata of a mapping field whose entries override the fields of a dataclass: the
+    default of entry `key` is that field's default (``key[i]`` overrides start from it)."""
+
+    factory: Callable[[], Any]
+
+    def default(self, key: str) -> Any:
+        return getattr(self.factory(), key, None)
 
 
 class KeyedError(ValueError):
@@ -205,6 +218,7 @@ class ScenarioBase(Strict):
 
 
 def origin(overridden: dict[str, str], key: str, source: str) -> str:
-    """``--set ITEM`` if `key` lies under an overridden key, else `source`."""
-    return next((f"--set {o}" for k, o in overridden.items()
-                 if key == k or key.startswith(k + ".")), source)
+    """``--set ITEM`` if `key` lies under an overridden key or an overridden key lies under
+    `key` (an error about a section that an override reached into), else `source`."""
+    return next((f"--set {o}" for k, o in reversed(overridden.items())
+                 if key == k or key.startswith(k + ".") or k.startswith(key + ".")), source)

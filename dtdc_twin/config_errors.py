@@ -8,7 +8,8 @@ from typing import Annotated, Any, Union, get_args, get_origin
 
 from pydantic import BaseModel
 
-from dtdc_twin.config import KeyedError
+from dtdc_twin.config import EntryDefaults, KeyedError
+from dtdc_twin.inputs import quote
 
 
 def describe(error: Mapping[str, Any], raw: Any, root: type[BaseModel]) -> tuple[str, str]:
@@ -31,16 +32,16 @@ def describe(error: Mapping[str, Any], raw: Any, root: type[BaseModel]) -> tuple
     if kind == "union_tag_invalid":
         allowed = str(ctx.get("expected_tags", "")).replace("'", "")
         return f"{key}.kind" if key else "kind", (
-            f"unknown kind {ctx.get('tag')!r} (allowed: {allowed})")
+            f"unknown kind {quote(ctx.get('tag'))} (allowed: {allowed})")
     if kind == "union_tag_not_found":
         return key, "needs a 'kind' key"
     if kind == "literal_error" and path and path[-1] == "kind":  # a section of one kind
         allowed = str(ctx.get("expected", "")).replace("'", "")
-        return key, f"unknown kind {value!r} (allowed: {allowed})"
+        return key, f"unknown kind {quote(value)} (allowed: {allowed})"
     message = str(error["msg"]).removeprefix("Value error, ").replace("Input should be", "must be")
     if kind.endswith(("_type", "_parsing")):
-        message = f"{message}, got {value!r}"
-    return key, message
+        message = f"{message}, got {quote(value)}"
+    return key, " ".join(message.split())
 
 
 def _locate(loc: Sequence[Any], raw: Any, root: type[BaseModel]
@@ -95,6 +96,36 @@ def _mapping_value(annotation: Any) -> Any:
         if get_origin(member) is dict:
             return get_args(member)[1]
     return Any
+
+
+def default_value(root: type[BaseModel], raw: Any, path: Sequence[str | int]) -> Any:
+    """The default of the scenario type `root` at key `path` (list indices as ints), the
+    entries of a mapping with `EntryDefaults` included; None if there is none."""
+    annotation: Any = root
+    node: Any = raw
+    entries: EntryDefaults | None = None
+    for i, part in enumerate(path):
+        last = i == len(path) - 1
+        if isinstance(part, int):
+            annotation, entries = Any, None
+            node = node[part] if isinstance(node, list) and part < len(node) else None
+            continue
+        model = _model_of(annotation, node if isinstance(node, dict) else {})
+        if model is not None:
+            field = next((f for n, f in model.model_fields.items() if (f.alias or n) == part),
+                         None)
+            if field is None:
+                return None
+            if last:
+                return field.get_default(call_default_factory=True)
+            annotation = field.annotation
+            entries = next((m for m in field.metadata if isinstance(m, EntryDefaults)), None)
+        elif entries is not None:
+            return entries.default(part) if last else None
+        else:
+            return None
+        node = node.get(part) if isinstance(node, dict) else None
+    return None
 
 
 def names(fields: Mapping[str, Any]) -> str:

@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from pydantic import Field, field_validator
 
 from dtdc_twin.config import (
+    EntryDefaults,
     FirstOrderReferenceConfig,
     FloatOrList,
     PositiveFloat,
@@ -14,6 +15,7 @@ from dtdc_twin.config import (
     Strict,
     all_positive,
 )
+from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
 from dtdc_twin.signals import Signal
 
 
@@ -35,7 +37,8 @@ class ExcavatorPlantConfig(Strict):
     kind: Literal["excavator"]
     payload_mass: Annotated[float, Field(ge=0.0, le=2.0)] = 0.0
     q0: tuple[float, float, float] | None = None
-    hydraulics: dict[str, float | tuple[float, ...]] = Field(default_factory=dict)
+    hydraulics: Annotated[dict[str, float | tuple[float, ...]],
+                          EntryDefaults(HydraulicParams)] = Field(default_factory=dict)
     hydraulic_substeps: Annotated[int, Field(ge=1)] = 4
     load_time_constant: PositiveFloat = 0.05
     tip_force: TipForceConfig | None = None
