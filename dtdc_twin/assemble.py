@@ -86,7 +86,7 @@ def _assemble(batch: list[ScenarioBase], sources: list[str]) -> Simulation:
     metrics = first.metrics
     return Simulation(parts.plant, parts.controller, parts.reference, inputs, first.period,
                       sensors, Judge(metrics.max_abs_error, metrics.tolerance,
-                                     metrics.final_window), spec.analyse)
+                                     metrics.final_window, metrics.transient), spec.analyse)
 
 
 def simulate(scenario: ScenarioBase, source: str = "scenario",

@@ -9,21 +9,36 @@ written: it fails validation with the key and the allowed kinds. Times in second
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
+from pydantic import Strict as _StrictType
 
+from dtdc_twin.inputs import quote
 from dtdc_twin.signals import Signal
 
-PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-FloatOrList = float | tuple[float, ...]
+#: A number where a scenario takes one: an int or a float, never a bool (`true` is not 1)
+#: nor a string (`'0.02'` is not 0.02).
+Real = Annotated[float, _StrictType()]
+#: A whole number (not 1.0, not `true`, not `'3'`).
+Integer = Annotated[int, _StrictType()]
+#: true or false (not 1, not `'yes'`).
+Flag = Annotated[bool, _StrictType()]
+PositiveFloat = Annotated[Real, Field(gt=0.0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[Real, Field(ge=0.0, allow_inf_nan=False)]
+FloatOrList = Real | tuple[Real, ...]
 
 #: Most control samples a run may have (its buffers are held in memory).
 MAX_SAMPLES = 10_000_000
+#: Finest sensor quantization step (sensor units): a finer one makes y/q overflow.
+MIN_QUANTIZATION = 1e-12
+#: A scenario name names files (``runs/<name>.rrd``): letters, digits, ``_ - . +``, not a
+#: leading dot, at most 100 characters.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_+-][A-Za-z0-9_.+-]{0,99}")
 
 
 class Strict(BaseModel):
@@ -66,7 +81,15 @@ class DiscreteTDCConfig(Strict):
     """The paper's DT-TDC, eqs (2)–(6); `gain` is K: a scalar (K = k·I) or an n×n matrix."""
 
     kind: Literal["dt_tdc"]
-    gain: float | tuple[tuple[float, ...], ...] = 0.0
+    gain: Real | tuple[tuple[Real, ...], ...] = 0.0
+
+    @field_validator("gain")
+    @classmethod
+    def _square(cls, v: float | tuple[tuple[float, ...], ...]) -> Any:
+        if isinstance(v, tuple) and any(len(row) != len(v) for row in v):
+            raise ValueError(f"must be a scalar or a square matrix (n rows of n numbers), got "
+                             f"rows of {', '.join(str(len(row)) for row in v)} numbers")
+        return v
 
 
 class ContinuousTDCConfig(Strict):
@@ -121,14 +144,25 @@ class SensorConfig(Strict):
     noise_std: NonNegativeFloat = 0.0
     quantization: NonNegativeFloat = 0.0
 
+    @field_validator("quantization")
+    @classmethod
+    def _resolvable(cls, v: float) -> float:
+        if 0.0 < v < MIN_QUANTIZATION:
+            raise ValueError(f"must be 0 (none) or at least {MIN_QUANTIZATION:g} sensor "
+                             f"units, got {v:g}")
+        return v
+
 
 class MetricsConfig(Strict):
     """How a run is judged.
 
-    transient: the errors "after the transient" are taken for t ≥ transient [s].
+    transient: the errors "after the transient" are taken for t ≥ transient [s]; it must
+      end before the run does.
     tolerance: the run has `converged` if |e| ≤ tolerance over the final window.
-    final_window: length [s] of the final window.
-    max_abs_error: the run `diverged` once |e| exceeds it (or the state is not finite).
+    final_window: length [s] of the final window, at least one period.
+    max_abs_error: after the transient, the run has `diverged` once any |e| exceeds it
+      (a transient may overshoot it: a sampled loop's first overshoot is no divergence); at
+      any time, a run whose measurement, error or control is not finite has diverged.
     """
 
     transient: NonNegativeFloat = 0.0
@@ -142,8 +176,8 @@ class UniformUncertainty(Strict):
 
     key: str = Field(min_length=1)
     kind: Literal["uniform"]
-    low: float
-    high: float
+    low: Real
+    high: Real
 
     @model_validator(mode="after")
     def _ordered(self) -> UniformUncertainty:
@@ -160,7 +194,7 @@ class NormalUncertainty(Strict):
 
     key: str = Field(min_length=1)
     kind: Literal["normal"]
-    mean: float
+    mean: Real
     std: NonNegativeFloat
 
     def draw(self, rng: np.random.Generator) -> float:
@@ -180,7 +214,7 @@ class ScenarioBase(Strict):
     machine section (the excavator's ``joystick``) with their machine's types.
     """
 
-    name: str = Field(min_length=1)
+    name: str
     description: str = ""
     plant: Any
     controller: Any
@@ -191,19 +225,40 @@ class ScenarioBase(Strict):
     sensors: SensorConfig = SensorConfig()
     metrics: MetricsConfig = MetricsConfig()
     uncertainty: tuple[Uncertainty, ...] = ()
-    seed: int = Field(0, ge=0)
+    seed: Integer = Field(0, ge=0)
     _overrides: dict[str, str] = PrivateAttr(default_factory=dict)  # key → "key=value"
+
+    @field_validator("name")
+    @classmethod
+    def _file_name(cls, v: str) -> str:
+        if NAME_PATTERN.fullmatch(v) is None:
+            raise ValueError("must be a file name, it names runs/<name>.rrd (allowed: 1 to 100 "
+                             "letters, digits, _ - . +, not starting with a dot), got "
+                             f"{quote(v)}")
+        return v
 
     @model_validator(mode="after")
     def _times(self) -> ScenarioBase:
-        if self.duration < self.period:
-            raise KeyedError("duration", f"must be at least one period ({self.period} s)")
-        if self.metrics.final_window > self.duration:
+        period, duration, metrics = self.period, self.duration, self.metrics
+        if duration < period:
+            raise KeyedError("duration", f"must be at least one period ({period:g} s)")
+        ratio = duration / period
+        if ratio > MAX_SAMPLES:
+            raise KeyedError("duration", f"gives {ratio:.3g} samples of period {period:g} s "
+                             f"(allowed: at most {MAX_SAMPLES:,})")
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise KeyedError("duration", f"must be a whole number of periods ({period:g} s), "
+                             f"got {ratio:.6g} periods: e.g. {math.floor(ratio) * period:g} "
+                             f"or {math.ceil(ratio) * period:g} s")
+        if metrics.transient >= duration:
+            raise KeyedError("metrics.transient", f"must end before the run does (duration "
+                             f"{duration:g} s), got {metrics.transient:g} s")
+        if metrics.final_window > duration:
             raise KeyedError("metrics.final_window",
-                             f"must not exceed duration ({self.duration} s)")
-        if self.duration / self.period > MAX_SAMPLES:
-            raise KeyedError("duration", f"gives {self.duration / self.period:.3g} samples "
-                             f"of period {self.period} s (allowed: at most {MAX_SAMPLES:,})")
+                             f"must not exceed duration ({duration} s)")
+        if metrics.final_window < period * (1 - 1e-9):
+            raise KeyedError("metrics.final_window", f"must hold at least one sample: at "
+                             f"least period ({period:g} s), got {metrics.final_window:g} s")
         return self
 
     def origin(self, key: str, source: str) -> str:

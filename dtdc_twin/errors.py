@@ -6,6 +6,10 @@ The CLI turns a `DtdcError` into one line on stderr and a non-zero exit, never a
 from __future__ import annotations
 
 
+#: Longest source (a file name, an override) an error message spells out [characters].
+MAX_SOURCE = 120
+
+
 class DtdcError(Exception):
     """Base of every error dtdc_twin raises on purpose."""
 
@@ -23,7 +27,8 @@ class ScenarioError(DtdcError, ValueError):
         self.source = source
         self.key = key
         self.message = message
-        where = f"{source}: {key}" if key else source
+        shown = source if len(source) <= MAX_SOURCE else source[: MAX_SOURCE - 1] + "…"
+        where = f"{shown}: {key}" if key else shown
         super().__init__(f"{where}: {message}")
 
 

@@ -9,6 +9,7 @@ keys. Both raise `ScenarioError`, whose message is one line naming the source.
 from __future__ import annotations
 
 import os
+import re
 import stat
 from pathlib import Path
 from typing import Any
@@ -78,7 +79,8 @@ def read_text(path: str | Path, source: str | None = None,
 
 
 class _GuardedLoader(yaml.SafeLoader):
-    """PyYAML's safe loader with a nesting cap and no duplicate keys."""
+    """PyYAML's safe loader with a nesting cap and no duplicate keys; numbers as YAML 1.2
+    writes them (``1e-3`` is a number, as in YAML 1.2, not the string YAML 1.1 makes it)."""
 
     def __init__(self, text: str) -> None:
         super().__init__(text)
@@ -109,6 +111,12 @@ class _GuardedLoader(yaml.SafeLoader):
                                    f"{key_node.start_mark.line + 1} (allowed: each key once)")
                 seen.add(key)
         return super().construct_mapping(node, deep=deep)
+
+
+_GuardedLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
 
 
 class _Refused(Exception):

@@ -11,7 +11,10 @@ from typing import Annotated, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, model_validator
+
+#: A number: an int or a float, never a bool nor a string.
+Real = Annotated[float, Strict()]
 
 
 class _Signal(BaseModel):
@@ -30,7 +33,7 @@ class Constant(_Signal):
     """s(t) = value."""
 
     kind: Literal["constant"]
-    value: float
+    value: Real
 
     def __call__(self, t: ArrayLike) -> NDArray[np.float64]:
         return np.full(np.shape(t), self.value, dtype=float)
@@ -40,9 +43,9 @@ class Step(_Signal):
     """s(t) = initial for t < time, final afterwards (the step is taken at t = time)."""
 
     kind: Literal["step"]
-    time: float = Field(0.0, ge=0.0)
-    initial: float = 0.0
-    final: float
+    time: Real = Field(0.0, ge=0.0)
+    initial: Real = 0.0
+    final: Real
 
     def __call__(self, t: ArrayLike) -> NDArray[np.float64]:
         return np.where(np.asarray(t, dtype=float) >= self.time, self.final, self.initial)
@@ -55,10 +58,10 @@ class Ramp(_Signal):
     """Goes linearly from `initial` at `start` to `final` at `end`, constant outside."""
 
     kind: Literal["ramp"]
-    start: float = Field(ge=0.0)
-    end: float
-    initial: float = 0.0
-    final: float
+    start: Real = Field(ge=0.0)
+    end: Real
+    initial: Real = 0.0
+    final: Real
 
     @model_validator(mode="after")
     def _ordered(self) -> Ramp:
@@ -79,8 +82,8 @@ class Piecewise(_Signal):
     value until the next time. Before times[0] and after times[-1] the end values hold."""
 
     kind: Literal["piecewise"]
-    times: tuple[float, ...] = Field(min_length=1)
-    values: tuple[float, ...] = Field(min_length=1)
+    times: tuple[Real, ...] = Field(min_length=1)
+    values: tuple[Real, ...] = Field(min_length=1)
     interpolation: Literal["linear", "hold"] = "linear"
 
     @model_validator(mode="after")
@@ -107,10 +110,10 @@ class Sine(_Signal):
     """s(t) = offset + amplitude·sin(2π·frequency·(t − start)) for t ≥ start, else offset."""
 
     kind: Literal["sine"]
-    amplitude: float
-    frequency: float = Field(gt=0.0)
-    offset: float = 0.0
-    start: float = Field(0.0, ge=0.0)
+    amplitude: Real
+    frequency: Real = Field(gt=0.0)
+    offset: Real = 0.0
+    start: Real = Field(0.0, ge=0.0)
 
     def __call__(self, t: ArrayLike) -> NDArray[np.float64]:
         t = np.asarray(t, dtype=float)

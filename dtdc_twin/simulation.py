@@ -37,12 +37,16 @@ class Parts:
 
 @dataclass(frozen=True)
 class Judge:
-    """How runs end and are judged: ``diverged`` once any |e| > `max_abs_error` (or e or u is
-    not finite), ``converged`` if |e| ≤ `tolerance` over the last `final_window` [s]."""
+    """How runs end and are judged: ``diverged`` once any |e| > `max_abs_error` at
+    t ≥ `transient` [s], or as soon as the measurement, e or u is not finite; ``converged``
+    if |e| ≤ `tolerance` over the last `final_window` [s]. The bound waits for the
+    transient: a sampled loop's first overshoot (the naive TDC's at T ≥ 0.4 s reaches the
+    size of the step) is not a divergence, an error that keeps growing is."""
 
     max_abs_error: float
     tolerance: float
     final_window: float
+    transient: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -101,7 +105,8 @@ class Stepper:
     """Steps a simulation's plant and sensors sample by sample and logs every sample.
 
     At each t_k: `observe` samples the sensors and the truth, records them, and stops a
-    simulation as ``diverged`` when its tracking error is beyond the bound or not finite;
+    simulation as ``diverged`` when its measurement or tracking error is not finite, or its
+    error is beyond the bound after the transient (`Judge`);
     `record` logs u(k) (and the controller's diagnostics) and stops a simulation whose u is
     not finite; `advance` holds u(k) over one period on the simulations still running. A
     stopped simulation keeps its data and is not advanced any more; the others go on.
@@ -161,9 +166,13 @@ class Stepper:
                     self._pose_log = np.full((sim.n, self._size, *poses.shape[1:]), np.nan)
                 self._pose_log[:, k] = poses
         self.error = tracked - self.desired[:, k]
-        beyond = self.active & ~np.all(np.abs(self.error) <= sim.judge.max_abs_error, axis=1)
-        self._stop(beyond, "the tracking error left the bound max_abs_error "
-                   f"= {sim.judge.max_abs_error:g} or is not finite")
+        finite = np.all(np.isfinite(self.error), axis=1) & np.all(np.isfinite(y), axis=1)
+        self._stop(self.active & ~finite, "the measurement or the tracking error is not finite")
+        if k * sim.period >= sim.judge.transient - 1e-12:
+            beyond = self.active & ~np.all(np.abs(self.error) <= sim.judge.max_abs_error,
+                                           axis=1)
+            self._stop(beyond, "the tracking error left the bound max_abs_error = "
+                       f"{sim.judge.max_abs_error:g} after the transient")
         return y
 
     def record(self, u: Vector, diagnostics: Mapping[str, Vector] | None = None) -> None:

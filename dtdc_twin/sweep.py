@@ -23,6 +23,7 @@ from dtdc_twin.assemble import assemble, batches, spec_of
 from dtdc_twin.config import NormalUncertainty, Uncertainty, UniformUncertainty
 from dtdc_twin.distributed import map_unordered
 from dtdc_twin.errors import DtdcError, OutputError, ScenarioError
+from dtdc_twin.inputs import load_yaml
 from dtdc_twin.metrics import Summary, summarize
 from dtdc_twin.output import atomic_path
 from dtdc_twin.scenario import Scenario, with_overrides
@@ -67,10 +68,7 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
         if key.strip() in grid:
             raise ScenarioError(f"--grid {item}", key.strip(), "given twice: give all its "
                                 "values in one --grid")
-        try:
-            grid[key.strip()] = [yaml.safe_load(v) for v in _split_top_level(text)]
-        except yaml.YAMLError:
-            raise ScenarioError(f"--grid {item}", key, "values are not valid YAML") from None
+        grid[key.strip()] = [load_yaml(v, f"--grid {item}") for v in _split_top_level(text)]
     return grid
 
 

@@ -53,14 +53,29 @@ def build_plant(configs: Sequence[ExcavatorPlantConfig], period: float, tau: flo
 
 
 def hydraulic_params(config: ExcavatorPlantConfig, source: str) -> HydraulicParams:
-    """The hydraulic truth parameters of a plant section (its overrides of the defaults)."""
+    """The hydraulic truth parameters of a plant section (its overrides of the defaults).
+    A per-valve parameter (``dead_zone``) takes three values, boom, stick and bucket, or
+    one for all three."""
+    defaults = HydraulicParams()
     known = {f.name for f in dataclasses.fields(HydraulicParams)}
-    for key in config.hydraulics:
+    values: dict[str, float | tuple[float, ...]] = {}
+    for key, value in config.hydraulics.items():
+        where = f"plant.hydraulics.{key}"
         if key not in known:
-            raise ScenarioError(source, f"plant.hydraulics.{key}", "unknown key in "
-                                f"plant.hydraulics (allowed: {', '.join(sorted(known))})")
+            raise ScenarioError(source, where, "unknown key in plant.hydraulics (allowed: "
+                                f"{', '.join(sorted(known))})")
+        default = getattr(defaults, key)
+        if isinstance(default, tuple):
+            n = len(default)
+            value = (value,) * n if isinstance(value, float) else value
+            if len(value) != n:
+                raise ScenarioError(source, where, f"needs {n} values (one per valve: boom, "
+                                    f"stick, bucket) or one for all, got {len(value)}")
+        elif not isinstance(value, float):
+            raise ScenarioError(source, where, f"must be one number, got {len(value)}")
+        values[key] = value
     try:
-        return HydraulicParams(**config.hydraulics)  # type: ignore[arg-type]
+        return HydraulicParams(**values)  # type: ignore[arg-type]
     except (ModelError, TypeError) as exc:
         raise ScenarioError(source, "plant.hydraulics", str(exc).removeprefix(
             "hydraulics: ")) from None

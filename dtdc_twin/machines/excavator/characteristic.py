@@ -7,12 +7,14 @@ twin by `dtdc_twin.machines.excavator.identification`, never read from the hydra
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from dtdc_twin.errors import ModelError
+from dtdc_twin.errors import ModelError, ScenarioError
+from dtdc_twin.inputs import read_text
 from dtdc_twin.machines.excavator import names
 from dtdc_twin.output import atomic_path
 from dtdc_twin.paths import MODELS_DIR
@@ -133,10 +135,17 @@ class ValveCharacteristic:
 
     @classmethod
     def load(cls, path: str | Path) -> ValveCharacteristic:
+        """Read a table written by `save` (a regular UTF-8 file, read by
+        `dtdc_twin.inputs.read_text`)."""
         try:
-            rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-        except (OSError, ValueError) as exc:
-            raise ModelError(f"{path}: not a valve characteristic table ({exc})") from None
+            text = read_text(path)
+        except ScenarioError as exc:
+            raise ModelError(str(exc)) from None
+        try:
+            rows = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
+        except ValueError as exc:
+            raise ModelError(f"{path}: not a valve characteristic table "
+                             f"({' '.join(str(exc).split())})") from None
         if rows.shape[1] != 4:
             raise ModelError(f"{path}: expected 4 columns (u, v_boom, v_stick, v_bucket)")
         return cls(rows[:, 0].copy(), rows[:, 1:].copy())

@@ -9,8 +9,11 @@ from pydantic import Field, field_validator
 from dtdc_twin.config import (
     EntryDefaults,
     FirstOrderReferenceConfig,
+    Flag,
     FloatOrList,
+    Integer,
     PositiveFloat,
+    Real,
     ScenarioBase,
     Strict,
     all_positive,
@@ -35,11 +38,11 @@ class ExcavatorPlantConfig(Strict):
     per control period; load_time_constant: pressure build-up lag [s]."""
 
     kind: Literal["excavator"]
-    payload_mass: Annotated[float, Field(ge=0.0, le=2.0)] = 0.0
-    q0: tuple[float, float, float] | None = None
-    hydraulics: Annotated[dict[str, float | tuple[float, ...]],
+    payload_mass: Annotated[Real, Field(ge=0.0, le=2.0)] = 0.0
+    q0: tuple[Real, Real, Real] | None = None
+    hydraulics: Annotated[dict[str, Real | tuple[Real, ...]],
                           EntryDefaults(HydraulicParams)] = Field(default_factory=dict)
-    hydraulic_substeps: Annotated[int, Field(ge=1)] = 4
+    hydraulic_substeps: Annotated[Integer, Field(ge=1, le=100)] = 4
     load_time_constant: PositiveFloat = 0.05
     tip_force: TipForceConfig | None = None
 
@@ -49,7 +52,7 @@ class CylinderTDCConfig(Strict):
     (`characteristic`: its CSV table; default the shipped one)."""
 
     kind: Literal["dt_tdc"]
-    characteristic: str | None = None
+    characteristic: Annotated[str, Field(min_length=1)] | None = None
 
 
 class ValvePIConfig(Strict):
@@ -59,8 +62,8 @@ class ValvePIConfig(Strict):
     kind: Literal["valve_pi"]
     kp: FloatOrList = 0.0
     ki: FloatOrList = 0.0
-    feedforward: bool = True
-    characteristic: str | None = None
+    feedforward: Flag = True
+    characteristic: Annotated[str, Field(min_length=1)] | None = None
 
 
 class JoystickConfig(Strict):

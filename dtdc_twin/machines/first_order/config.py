@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
@@ -13,6 +14,7 @@ from dtdc_twin.config import (
     KeyedError,
     NaiveTDCConfig,
     PositiveFloat,
+    Real,
     ScenarioBase,
     Strict,
 )
@@ -23,9 +25,15 @@ class FirstOrderPlantConfig(Strict):
     """The plant: x0 the initial state, d(t) the disturbance, the RK4 step bound [s]."""
 
     kind: Literal["first_order"]
-    x0: float = 0.0
+    x0: Real = 0.0
     disturbance: Signal | None = None
     max_step: PositiveFloat = 5e-3
+
+
+#: Longest delay of the continuous TDC, in samples of the period (its past is stored).
+MAX_DELAY_SAMPLES = 10_000
+#: Most RK4 steps of one run (each is a few numpy calls: 10⁶ take about 20 s).
+MAX_RK4_STEPS = 1_000_000
 
 
 FirstOrderController = Annotated[DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig,
@@ -49,4 +57,19 @@ class FirstOrderScenario(ScenarioBase):
                     "controller.delay",
                     f"must be an integer multiple (>= 2) of period: delay {c.delay} s, "
                     f"period {self.period} s")
+            if ratio > MAX_DELAY_SAMPLES or c.delay > self.duration:
+                raise KeyedError(
+                    "controller.delay", f"is {ratio:.3g} samples of period {self.period:g} s "
+                    f"(allowed: at most {MAX_DELAY_SAMPLES:,} samples and at most the "
+                    f"duration, {self.duration:g} s)")
+        return self
+
+    @model_validator(mode="after")
+    def _integration_cost(self) -> FirstOrderScenario:
+        per_period = math.ceil(self.period / self.plant.max_step - 1e-9)
+        steps = per_period * self.n_samples
+        if steps > MAX_RK4_STEPS:
+            raise KeyedError("plant.max_step", f"gives {steps:.3g} RK4 steps for the run "
+                             f"({per_period:.3g} per period; allowed: at most "
+                             f"{MAX_RK4_STEPS:,})")
         return self

@@ -8,15 +8,17 @@ from pydantic import Field, model_validator
 
 from dtdc_twin.config import (
     DiscreteTDCConfig,
+    Flag,
     FloatOrList,
     KeyedError,
     NonNegativeFloat,
+    Real,
     ScenarioBase,
     SecondOrderReferenceConfig,
     Strict,
 )
 
-PayloadMass = Annotated[float, Field(ge=0.0, le=5000.0)]
+PayloadMass = Annotated[Real, Field(ge=0.0, le=5000.0)]
 
 
 class PayloadChange(Strict):
@@ -33,7 +35,7 @@ class TwoLinkPlantConfig(Strict):
     kind: Literal["two_link_arm"]
     payload_mass: PayloadMass = 0.0
     payload_changes: tuple[PayloadChange, ...] = ()
-    q0: tuple[float, float] | None = None
+    q0: tuple[Real, Real] | None = None
 
 
 class PIDConfig(Strict):
@@ -45,7 +47,7 @@ class PIDConfig(Strict):
     kp: FloatOrList
     ki: FloatOrList = 0.0
     kd: FloatOrList = 0.0
-    gravity_feedforward: bool = True
+    gravity_feedforward: Flag = True
 
 
 class ComputedTorqueConfig(Strict):
