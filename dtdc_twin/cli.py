@@ -1,29 +1,43 @@
-"""The `dtdc-twin` command line: run, check and sweep scenarios headless."""
+"""The `dtdc-twin` command line: run, check and sweep scenarios headless.
+
+Every command runs in one `output.transaction`: its outputs are checked before any work and
+renamed into place together at its end, so a command that fails replaces none of them. Bad
+input is one line on stderr and exit code 2. Heavy modules (rerun, matplotlib) are imported
+only by the commands that write recordings or figures.
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
+import math
 import os
 import sys
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 from dtdc_twin import __version__
-from dtdc_twin.errors import DtdcError, OutputError
-from dtdc_twin.output import check_writable
+from dtdc_twin.errors import DtdcError, OutputError, ScenarioError
+from dtdc_twin.output import check_writable, transaction
 
 EXIT_USAGE = 2
+#: Longest error line [characters].
+MAX_ERROR = 1000
+#: Bounds of `identify`'s experiment: points on [-1, 1], settle and window times [s].
+MAX_POINTS = 201
+MAX_IDENTIFY_TIME = 10.0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return int(args.command(args))
+        with transaction():
+            return int(args.command(args))
     except DtdcError as exc:
-        print(f"dtdc-twin: error: {exc}", file=sys.stderr)
+        print(f"dtdc-twin: error: {_one_line(str(exc))}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("dtdc-twin: interrupted", file=sys.stderr)
@@ -33,19 +47,59 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
 
+def _one_line(text: str) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= MAX_ERROR else text[: MAX_ERROR - 1] + "…"
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Help that shows each option's default, where it has a meaningful one."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "%(default)" not in text and "default" not in text and action.default not in (
+                None, False, [], argparse.SUPPRESS) and action.option_strings:
+            text += " (default: %(default)s)"
+        return text
+
+
+def _strict_json(value: Any) -> Any:
+    """`value` with every non-finite float as None: strict JSON (the rows' status says
+    why a figure is missing)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _strict_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict_json(v) for v in value]
+    return value
+
+
+def _print_json(value: Any) -> None:
+    print(json.dumps(_strict_json(value), indent=2, allow_nan=False))
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dtdc-twin", description="Digital twin of a hydraulic excavator arm under "
-        "discrete-time Time Delay Control: run scenarios headless, record them to Rerun.")
+        "discrete-time Time Delay Control: run scenarios headless, record them to Rerun.",
+        formatter_class=_HelpFormatter)
     parser.add_argument("--version", action="version", version=f"dtdc_twin {__version__}")
-    sub = parser.add_subparsers(required=True, metavar="COMMAND")
+    commands = parser.add_subparsers(required=True, metavar="COMMAND")
+
+    def command(name: str, text: str, *parents: argparse.ArgumentParser
+                ) -> argparse.ArgumentParser:
+        return commands.add_parser(name, parents=list(parents), help=text, description=text,
+                                   formatter_class=_HelpFormatter)
+
+    scenario_help = "the scenario YAML file"
     overrides = argparse.ArgumentParser(add_help=False)
     overrides.add_argument("--set", dest="overrides", action="append", default=[],
                            metavar="KEY=VALUE",
                            help="override a scenario key, e.g. --set period=0.02 (repeatable)")
 
-    p = sub.add_parser("run", parents=[overrides], help="run one scenario")
-    p.add_argument("scenario", type=Path)
+    p = command("run", "run one scenario", overrides)
+    p.add_argument("scenario", type=Path, help=scenario_help)
     p.add_argument("--out", type=Path,
                    help="the .rrd recording to write (default: runs/<name>.rrd)")
     p.add_argument("--no-record", action="store_true", help="write no recording")
@@ -55,35 +109,40 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(command=_run)
 
-    p = sub.add_parser("compare", parents=[overrides],
-                       help="run several scenarios, print one table, plot them side by side")
-    p.add_argument("scenarios", type=Path, nargs="+")
+    p = command("compare", "run several scenarios, print one table, plot them side by side",
+                overrides)
+    p.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
     p.add_argument("--png", type=Path, help="write the side-by-side PNG figure")
     p.add_argument("--json", action="store_true", help="print the summaries as JSON")
     p.set_defaults(command=_compare)
 
-    p = sub.add_parser("identify", parents=[overrides],
-                       help="identify the excavator's valve characteristics (paper Fig. 10)")
+    p = command("identify", "identify the excavator's valve characteristics (paper Fig. 10)",
+                overrides)
     p.add_argument("scenario", type=Path, help="an excavator scenario: its plant and period")
-    p.add_argument("--out", type=Path, required=True, help="the characteristic table (.csv)")
+    p.add_argument("--out", type=Path,
+                   help="the characteristic table (.csv) (default: runs/<name>_characteristic"
+                   ".csv)")
     p.add_argument("--png", type=Path, help="also plot it")
-    p.add_argument("--points", type=int, default=41, help="commands on [-1, 1] (odd)")
-    p.add_argument("--settle", type=float, default=0.3, help="settling time [s]")
-    p.add_argument("--window", type=float, default=0.1, help="averaging window [s]")
+    p.add_argument("--points", type=int, default=41,
+                   help=f"commands on [-1, 1] (odd, 3 … {MAX_POINTS})")
+    p.add_argument("--settle", type=float, default=0.3,
+                   help=f"settling time [s] (0 … {MAX_IDENTIFY_TIME:g})")
+    p.add_argument("--window", type=float, default=0.1,
+                   help=f"averaging window [s] (a period … {MAX_IDENTIFY_TIME:g})")
     p.set_defaults(command=_identify)
 
-    p = sub.add_parser("report", help="regenerate every reproduced paper figure and its numbers")
+    p = command("report", "regenerate every reproduced paper figure and its numbers")
     p.add_argument("--out", type=Path, default=Path("docs/figures"),
                    help="folder for the PNGs and report.md (default: docs/figures)")
     p.set_defaults(command=_report)
 
-    p = sub.add_parser("check", parents=[overrides], help="validate scenarios without running")
-    p.add_argument("scenarios", type=Path, nargs="+")
+    p = command("check", "validate scenarios without running", overrides)
+    p.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
     p.set_defaults(command=_check)
 
-    p = sub.add_parser("sweep", parents=[overrides],
-                       help="run a scenario over a grid of keys and Monte-Carlo samples")
-    p.add_argument("scenario", type=Path)
+    p = command("sweep", "run a scenario over a grid of keys and Monte-Carlo samples",
+                overrides)
+    p.add_argument("scenario", type=Path, help=scenario_help)
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="a key and its values (repeatable)")
     p.add_argument("--samples", type=int, default=0,
@@ -109,7 +168,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from dtdc_twin import recording, scenario
+    from dtdc_twin import scenario
     from dtdc_twin.assemble import assemble, spec_of
     from dtdc_twin.metrics import summarize
     from dtdc_twin.simulation import run
@@ -126,10 +185,13 @@ def _run(args: argparse.Namespace) -> int:
                         "set); write a file with --out and open it with `rerun FILE`")
     simulation = assemble(sc, source)
     recorded = out is not None or args.spawn
-    trajectory = run(simulation, poses=recorded)
+    with _sample_progress(simulation.n_samples) as progress:
+        trajectory = run(simulation, poses=recorded, progress=progress)
     summary = summarize(trajectory, sc.metrics)
     views = spec_of(sc).views
     if recorded:
+        from dtdc_twin import recording
+
         content = recording.RecordingContent(
             sc.name, scenario.dump(sc), summary.as_dict(), views=views,
             model=simulation.plant.model)
@@ -138,8 +200,8 @@ def _run(args: argparse.Namespace) -> int:
         from dtdc_twin.plots import plot_runs
         plot_runs([(sc.name, trajectory)], args.png, views)
     if args.json:
-        print(json.dumps({"scenario": sc.name, **summary.as_dict(),
-                          "recording": str(out) if out else None}, indent=2))
+        _print_json({"scenario": sc.name, **summary.as_dict(),
+                     "recording": str(out) if out else None})
     else:
         print(_table([summary.as_dict()], title=f"{sc.name}: {sc.controller.kind} on "
                      f"{sc.plant.kind}, T = {sc.period:g} s", transpose=True))
@@ -166,7 +228,7 @@ def _compare(args: argparse.Namespace) -> int:
         from dtdc_twin.plots import plot_runs
         plot_runs([(name, tr) for name, tr, _ in runs], args.png, spec_of(loaded[0]).views)
     if args.json:
-        print(json.dumps(rows, indent=2))
+        _print_json(rows)
     else:
         columns = ["scenario", "status", "peak_error", "peak_error_after", "rms_error_after",
                    "final_error", "control_peak", *_extra_columns(rows)]
@@ -176,7 +238,6 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _identify(args: argparse.Namespace) -> int:
     from dtdc_twin import scenario
-    from dtdc_twin.errors import ScenarioError
     from dtdc_twin.machines.excavator import build_plant
     from dtdc_twin.machines.excavator.config import ExcavatorScenario
     from dtdc_twin.machines.excavator.identification import identify
@@ -187,11 +248,16 @@ def _identify(args: argparse.Namespace) -> int:
         raise ScenarioError(source, "plant.kind", f"identify needs an excavator scenario "
                             f"(allowed: excavator), got {sc.plant.kind}")
     config = sc.plant
-    if args.points < 3 or args.points % 2 == 0:
-        raise ScenarioError("--points", "", f"must be odd and >= 3, got {args.points}")
-    for name in ("settle", "window"):
-        if not getattr(args, name) > 0:
-            raise ScenarioError(f"--{name}", "", f"must be > 0 s, got {getattr(args, name)}")
+    if not 3 <= args.points <= MAX_POINTS or args.points % 2 == 0:
+        raise ScenarioError("--points", "", f"must be odd, 3 … {MAX_POINTS}, got "
+                            f"{args.points}")
+    if not 0 <= args.settle <= MAX_IDENTIFY_TIME:
+        raise ScenarioError("--settle", "", f"must be 0 … {MAX_IDENTIFY_TIME:g} s, got "
+                            f"{args.settle:g}")
+    if not sc.period <= args.window <= MAX_IDENTIFY_TIME:
+        raise ScenarioError("--window", "", f"must be at least a period ({sc.period:g} s) "
+                            f"and at most {MAX_IDENTIFY_TIME:g} s, got {args.window:g}")
+    args.out = args.out or Path("runs") / f"{sc.name}_characteristic.csv"
     check_writable(args.out, ".csv", "--out")
     if args.png is not None:
         check_writable(args.png, ".png", "--png")
@@ -213,11 +279,19 @@ def _identify(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    import time
+
     from dtdc_twin.report import generate
 
-    if args.out.exists() and not args.out.is_dir():
-        raise OutputError(f"--out {args.out}: not a folder")
-    page = generate(args.out, lambda title: print(f"  {title}", file=sys.stderr, flush=True))
+    check_writable(args.out, None, "--out")
+    start = time.perf_counter()
+
+    def progress(title: str) -> None:
+        if sys.stderr.isatty():
+            print(f"[{time.perf_counter() - start:6.1f} s] {title}", file=sys.stderr,
+                  flush=True)
+
+    page = generate(args.out, progress)
     print(f"report: {page}")
     return 0
 
@@ -237,7 +311,6 @@ def _check(args: argparse.Namespace) -> int:
 def _sweep(args: argparse.Namespace) -> int:
     from dtdc_twin import scenario
     from dtdc_twin.assemble import spec_of
-    from dtdc_twin.errors import ScenarioError
     from dtdc_twin.sweep import RESULTS, parse_grid, parse_uncertain, sweep, write_csv
 
     source = str(args.scenario)
@@ -265,7 +338,7 @@ def _sweep(args: argparse.Namespace) -> int:
         if path is not None:
             _sweep_plot(rows, grid, args.metric, path, title)
     if args.json:
-        print(json.dumps(rows, indent=2))
+        _print_json(rows)
     else:
         print(_sweep_table(rows, grid, args.metric, f"{sc.name}: sweep of "
                            f"{', '.join(grid) or 'its uncertainty'}"))
@@ -275,7 +348,6 @@ def _sweep(args: argparse.Namespace) -> int:
 def _check_metric_name(metric: str, machine_metrics: Iterable[str]) -> None:
     """`metric` is a summary metric of every run or one the machine adds: checked up
     front."""
-    from dtdc_twin.errors import ScenarioError
     from dtdc_twin.metrics import Summary
 
     allowed = [f.name for f in dataclasses.fields(Summary) if f.type in ("float", float)]
@@ -291,8 +363,8 @@ def _check_sweep_outputs(args: argparse.Namespace) -> None:
 
     if args.record and args.out is None:
         raise OutputError("--record: needs --out DIR")
-    if args.out is not None and args.out.exists() and not args.out.is_dir():
-        raise OutputError(f"--out {args.out}: not a directory")
+    if args.out is not None:
+        check_writable(args.out, None, "--out")
     outputs = [(args.csv, ".csv", "--csv"), (args.png, ".png", "--png")]
     if args.out is not None:
         outputs += [(args.out / RESULTS, ".csv", "--out"),
@@ -346,6 +418,20 @@ def _extra_columns(rows: Sequence[dict[str, Any]]) -> list[str]:
     common = set(Summary.__dataclass_fields__)
     return list(dict.fromkeys(k for r in rows for k in r if k.startswith(("peak_", "rms_"))
                               and k not in common))
+
+
+@contextlib.contextmanager
+def _sample_progress(total: int) -> Iterator[Callable[[int], None] | None]:
+    """A progress bar of a run's samples on stderr when it is a terminal (shown once the
+    run has taken a second), else nothing."""
+    if not sys.stderr.isatty():
+        yield None
+        return
+    from tqdm import tqdm
+
+    with tqdm(total=total, unit="sample", file=sys.stderr, dynamic_ncols=True, delay=1.0,
+              leave=False) as bar:
+        yield lambda k: bar.update(k - bar.n)
 
 
 def _progress(rows: Iterator[dict[str, Any]], total: int) -> Iterator[dict[str, Any]]:

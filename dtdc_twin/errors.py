@@ -5,7 +5,6 @@ The CLI turns a `DtdcError` into one line on stderr and a non-zero exit, never a
 
 from __future__ import annotations
 
-
 #: Longest source (a file name, an override) an error message spells out [characters].
 MAX_SOURCE = 120
 

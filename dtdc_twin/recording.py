@@ -23,6 +23,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from dtdc_twin import __version__
+from dtdc_twin.errors import OutputError
 from dtdc_twin.machines.spec import DEFAULT_VIEWS
 from dtdc_twin.output import atomic_path
 from dtdc_twin.trajectory import Trajectory
@@ -92,15 +93,26 @@ def blueprint(trajectory: Trajectory, views: Sequence[tuple[str, Sequence[str]]]
 
 def write(trajectory: Trajectory, content: RecordingContent, path: str | Path | None,
           spawn: bool = False) -> None:
-    """Write `trajectory` to the `.rrd` at `path` (if given) and/or a spawned viewer."""
+    """Write `trajectory` to the `.rrd` at `path` (if given) and/or a spawned viewer; a
+    failed write (a full disk: Rerun's file writer stops) is an `OutputError` and leaves
+    any earlier file at `path` as it was."""
+    try:
+        _write(trajectory, content, path, spawn)
+    except RuntimeError as exc:  # what Rerun's sinks raise
+        raise OutputError(f"{path if path is not None else '--spawn'}: cannot write "
+                          f"({' '.join(str(exc).split())})") from None
+
+
+def _write(trajectory: Trajectory, content: RecordingContent, path: str | Path | None,
+           spawn: bool) -> None:
     rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid5(uuid.NAMESPACE_URL,
                                                                    content.name)))
     with contextlib.ExitStack() as stack:
         sinks: list[Any] = []
         if path is not None:
             sinks.append(rr.FileSink(str(stack.enter_context(atomic_path(path)))))
-        if spawn:
-            rr.spawn(connect=False, hide_welcome_screen=True)
+        if spawn:  # the viewer of this stream (rr.spawn would look for a global one)
+            rec.spawn(connect=False, hide_welcome_screen=True)
             sinks.append(rr.GrpcSink())
         rec.set_sinks(*sinks)
         with_scene = content.model is not None and trajectory.body_poses is not None

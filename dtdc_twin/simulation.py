@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -262,14 +262,17 @@ def final_error(trajectory: Trajectory, final_window: float) -> float:
     return float(np.max(np.abs(e[t >= t[-1] - final_window + 1e-12])))
 
 
-def run_batch(simulation: Simulation, poses: bool = False) -> list[Trajectory]:
+def run_batch(simulation: Simulation, poses: bool = False,
+              progress: Callable[[int], None] | None = None) -> list[Trajectory]:
     """Close the loop with the simulation's controller; one trajectory per simulation.
 
     The controller's wall time is included in each trajectory's `wall_time` (the batch's
-    loop time divided by n). `poses`: log the body poses (for 3D recordings).
+    loop time divided by n). `poses`: log the body poses (for 3D recordings). `progress`
+    is told the sample index k about every 1 % of the run, and at its end.
     """
     controller = simulation.controller
     stepper = Stepper(simulation, poses)
+    every = max(1, simulation.n_samples // 100)
     start = time.perf_counter()
     controller.reset(simulation.n)
     y = stepper.reset()
@@ -279,16 +282,22 @@ def run_batch(simulation: Simulation, poses: bool = False) -> list[Trajectory]:
         if stepper.done:
             break
         y = stepper.advance()
+        if progress is not None and stepper.k % every == 0:
+            progress(stepper.k)
+    if progress is not None:
+        progress(simulation.n_samples)
     stepper.wall_time = time.perf_counter() - start
     return stepper.trajectories()
 
 
-def run(simulation: Simulation, poses: bool = False) -> Trajectory:
-    """The trajectory of a simulation of one run (a batch of one)."""
+def run(simulation: Simulation, poses: bool = False,
+        progress: Callable[[int], None] | None = None) -> Trajectory:
+    """The trajectory of a simulation of one run (a batch of one); `progress` as
+    `run_batch`'s."""
     if simulation.n != 1:
         raise DtdcError(f"run takes a simulation of one run, got {simulation.n}: use "
                         "run_batch")
-    return run_batch(simulation, poses)[0]
+    return run_batch(simulation, poses, progress)[0]
 
 
 def _output(reference: LinearReference, states: Vector) -> Vector:

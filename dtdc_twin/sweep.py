@@ -23,7 +23,7 @@ from dtdc_twin.assemble import assemble, batches, spec_of
 from dtdc_twin.config import NormalUncertainty, Uncertainty, UniformUncertainty
 from dtdc_twin.distributed import map_unordered
 from dtdc_twin.errors import DtdcError, OutputError, ScenarioError
-from dtdc_twin.inputs import load_yaml
+from dtdc_twin.inputs import load_yaml, read_text
 from dtdc_twin.metrics import Summary, summarize
 from dtdc_twin.output import atomic_path
 from dtdc_twin.scenario import Scenario, with_overrides
@@ -34,6 +34,8 @@ Row = dict[str, Any]
 #: Wraps the iterator of finished rows, given how many runs there are to do (a progress bar).
 Progress = Callable[[Iterator[Row], int], Iterable[Row]]
 RESULTS = "results.csv"
+#: Largest results table a sweep resumes from [bytes].
+MAX_RESULTS_BYTES = 1 << 30
 _SPECS: dict[str, tuple[type[UniformUncertainty] | type[NormalUncertainty], tuple[str, str]]] = {
     "uniform": (UniformUncertainty, ("low", "high")),
     "normal": (NormalUncertainty, ("mean", "std"))}
@@ -296,14 +298,14 @@ class Results:
         self.path = path
         self.fields, self.rows = read_rows(path) if path.exists() else ([], {})
         if self.fields:
-            write_csv(self.rows.values(), path, self.fields)
+            write_csv(self.rows.values(), path, self.fields, immediate=True)
 
     def append(self, row: Row) -> None:
         """Add a finished run's row."""
         self.rows[row["key"]] = row
         if not set(row) <= set(self.fields):
             self.fields = list(dict.fromkeys([*self.fields, *row]))
-            write_csv(self.rows.values(), self.path, self.fields)
+            write_csv(self.rows.values(), self.path, self.fields, immediate=True)
             return
         try:
             with self.path.open("a", newline="") as f:
@@ -316,24 +318,32 @@ def read_rows(path: Path) -> tuple[list[str], dict[str, Row]]:
     """The header and the complete rows (by key) of a results table; numbers come back as
     numbers, empty cells as absent keys."""
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        text = read_text(path, max_bytes=MAX_RESULTS_BYTES)
+    except ScenarioError as exc:
+        raise OutputError(f"{exc} (a sweep's results table; move it away to start "
+                          "afresh)") from None
     reader = csv.DictReader(io.StringIO(text[: text.rfind("\n") + 1]))
-    fields = list(reader.fieldnames or [])
-    if fields and fields[0] != "key":
-        raise DtdcError(f"{path}: not a sweep's results table (its first column is not key)")
-    rows = {r["key"]: {k: v if k == "key" else _number(v) for k, v in r.items() if v}
-            for r in reader if None not in r and None not in r.values()}
+    try:
+        fields = list(reader.fieldnames or [])
+        if fields and fields[0] != "key":
+            raise OutputError(f"{path}: not a sweep's results table (its first column is not "
+                              "key)")
+        rows = {r["key"]: {k: v if k == "key" else _number(v) for k, v in r.items() if v}
+                for r in reader if None not in r and None not in r.values()}
+    except csv.Error as exc:
+        raise OutputError(f"{path}: not a sweep's results table (line {reader.line_num}: "
+                          f"{exc})") from None
     return fields, rows
 
 
 def write_csv(rows: Iterable[Mapping[str, Any]], path: Path,
-              fields: Sequence[str] | None = None) -> None:
-    """Write `rows` as CSV (columns: `fields`, default every key of any row)."""
+              fields: Sequence[str] | None = None, immediate: bool = False) -> None:
+    """Write `rows` as CSV (columns: `fields`, default every key of any row); `immediate`:
+    in place now, not at the end of the command's `output.transaction` (a sweep's results
+    table keeps its finished rows whatever happens later)."""
     rows = list(rows)
     fields = fields or list(dict.fromkeys(k for r in rows for k in r))
-    with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
+    with atomic_path(path, immediate) as tmp, tmp.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()
         writer.writerows(rows)
