@@ -33,6 +33,7 @@ MAX_IDENTIFY_TIME = 10.0
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    os.environ.setdefault("RUST_LOG", "off")  # Rerun's own log lines: the error is ours
     try:
         with transaction():
             return int(args.command(args))
@@ -183,6 +184,10 @@ def _run(args: argparse.Namespace) -> int:
             os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise DtdcError("--spawn: no display to open the Rerun viewer on (DISPLAY is not "
                         "set); write a file with --out and open it with `rerun FILE`")
+    if args.spawn:
+        from dtdc_twin.recording import viewer_executable
+
+        viewer_executable()
     simulation = assemble(sc, source)
     recorded = out is not None or args.spawn
     with _sample_progress(simulation.n_samples) as progress:
@@ -376,8 +381,9 @@ def _check_sweep_outputs(args: argparse.Namespace) -> None:
 
 def _sweep_plot(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metric: str,
                 path: Path, title: str) -> None:
-    """A heat map of `metric` over two numeric grid keys, else lines of it against the first
-    numeric key, one per value of the next key; the mean over the runs at each point."""
+    """A heat map of `metric` over two numeric grid keys (the mean over the runs at each
+    point), else lines of it against the first numeric key, one per value of the next key
+    (the mean and the spread of the runs at each point)."""
     from dtdc_twin.plots import plot_heatmap, plot_sweep
     from dtdc_twin.sweep import aggregate
 
@@ -391,11 +397,11 @@ def _sweep_plot(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metr
     keys = numeric if heat_map else [numeric[0], *([group] if group else [])]
     points = aggregate(rows, keys, metric)
     if len(points) < len(rows):
-        title += " (mean over the runs at each point)"
+        title += " (mean over the runs at each point)" if heat_map else " (mean and spread)"
     if heat_map:
         plot_heatmap(points, keys[0], keys[1], metric, path, title)
     else:
-        plot_sweep(points, keys[0], metric, group, path, title)
+        plot_sweep(rows, keys[0], metric, group, path, title)
 
 
 def _sweep_table(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metric: str,

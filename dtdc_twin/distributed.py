@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import select
 import signal
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -46,7 +49,8 @@ def map_unordered(fn: Callable[[T], R], items: Sequence[T], jobs: int = 1,
 def _on_processes(fn: Callable[[T], R], items: Sequence[T], jobs: int) -> Iterator[R]:
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(PRELOAD)
-    pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_ignore_interrupts)
+    pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_start_worker,
+                               initargs=(os.getpid(),))
     try:
         futures = [pool.submit(fn, item) for item in items]
         for future in as_completed(futures):
@@ -61,11 +65,40 @@ def _on_processes(fn: Callable[[T], R], items: Sequence[T], jobs: int) -> Iterat
         pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _ignore_interrupts() -> None:
+def _start_worker(parent: int) -> None:
     """Ctrl-C is the parent's to handle (see `_terminate`); each worker's batches step on
-    one thread (the workers share the CPUs)."""
+    one thread (the workers share the CPUs); the worker ends when `parent` (the process
+    that started the pool) does, however it ends."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ["DTDC_TWIN_THREADS"] = "1"
+    threading.Thread(target=_exit_with, args=(parent,), daemon=True,
+                     name="dtdc-twin-parent-watch").start()
+
+
+def _exit_with(parent: int) -> None:
+    """Wait for process `parent` to end, then end this process. A parent killed with
+    SIGKILL cannot tell its pool, and a pool worker waits on its task queue forever
+    otherwise (holding the fork server, and the parent's stdout, alive with it)."""
+    try:
+        fd = os.pidfd_open(parent)  # Linux: readable once the process has ended
+    except (AttributeError, OSError):
+        fd = None
+    if fd is not None:
+        select.select([fd], [], [])
+    else:
+        while _alive(parent):
+            time.sleep(0.5)
+    os._exit(1)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _terminate(pool: ProcessPoolExecutor) -> None:

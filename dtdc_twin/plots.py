@@ -54,31 +54,40 @@ def plot_runs(runs: Sequence[tuple[str, Trajectory]], path: str | Path,
 
 def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
                group_key: str | None, path: str | Path, title: str) -> None:
-    """`metric` against the numeric `x_key`, one line per value of `group_key`; runs that
-    diverged are drawn as crosses on the top edge."""
+    """`metric` against the numeric `x_key`, one line per value of `group_key`: the mean
+    over the runs at each point, with the spread of several runs there (Monte-Carlo
+    samples) as a band from their least to their largest value and a dot per run. Each
+    axis is logarithmic when its values are positive and span more than a decade, else
+    linear (a zero stays on the plot). Runs that diverged or failed are crosses on the top
+    edge."""
     fig, ax = plt.subplots(figsize=(6.5, 4.0))
     groups: dict[Any, list[Mapping[str, Any]]] = {}
     for row in rows:
         groups.setdefault(row.get(group_key) if group_key else None, []).append(row)
-    finite = [float(r[metric]) for r in rows
-              if isinstance(r.get(metric), float) and np.isfinite(r[metric])
-              and not str(r["status"]).startswith(("diverged", "error"))]
-    top = max(finite) * 3 if finite else 1.0
+    ok_rows = [r for r in rows if _ok(r, metric)]
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    edge = ax.get_xaxis_transform()  # x in data, y in axes coordinates
     for index, (group, members) in enumerate(groups.items()):
-        members = sorted(members, key=lambda r: float(r[x_key]))
-        ok = [r for r in members if not str(r["status"]).startswith(("diverged", "error"))]
-        bad = [r for r in members if r not in ok]
         label = f"{group_key} = {group}" if group_key else metric
         color = colors[index % len(colors)]
-        if ok:
-            ax.plot([float(r[x_key]) for r in ok], [float(r[metric]) for r in ok], "o-",
-                    color=color, label=label)
+        at: dict[float, list[float]] = {}
+        for row in members:
+            if _ok(row, metric):
+                at.setdefault(float(row[x_key]), []).append(float(row[metric]))
+        xs = sorted(at)
+        if xs:
+            ax.plot(xs, [float(np.mean(at[x])) for x in xs], "o-", color=color, label=label)
+        if any(len(v) > 1 for v in at.values()):
+            ax.fill_between(xs, [min(at[x]) for x in xs], [max(at[x]) for x in xs],
+                            color=color, alpha=0.15, lw=0)
+            ax.plot([x for x in xs for _ in at[x]], [v for x in xs for v in at[x]], ".",
+                    color=color, ms=3, alpha=0.5)
+        bad = sorted({float(r[x_key]) for r in members if not _ok(r, metric)})
         if bad:
-            ax.plot([float(r[x_key]) for r in bad], [top] * len(bad), "x", color=color, ms=9,
-                    label=f"{label}: diverged")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+            ax.plot(bad, [0.97] * len(bad), "x", color=color, ms=9, transform=edge,
+                    label=f"{label}: diverged or failed")
+    ax.set_xscale(_scale([float(r[x_key]) for r in rows]))
+    ax.set_yscale(_scale([float(r[metric]) for r in ok_rows]))
     ax.set_xlabel(x_key)
     ax.set_ylabel(metric)
     ax.set_title(title, fontsize=10)
@@ -86,6 +95,21 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
     ax.legend(fontsize=8)
     fig.tight_layout()
     _save(fig, path)
+
+
+def _ok(row: Mapping[str, Any], metric: str) -> bool:
+    """A run that did not diverge or fail, with a finite `metric`."""
+    value = row.get(metric)
+    return not str(row.get("status")).startswith(("diverged", "error")) and isinstance(
+        value, int | float) and bool(np.isfinite(value))
+
+
+def _scale(values: Sequence[float]) -> str:
+    """``log`` for positive values spanning more than a decade, else ``linear``."""
+    finite = [v for v in values if np.isfinite(v)]
+    if finite and min(finite) > 0 and max(finite) / min(finite) > 10:
+        return "log"
+    return "linear"
 
 
 def plot_heatmap(rows: Sequence[Mapping[str, Any]], x_key: str, y_key: str, metric: str,

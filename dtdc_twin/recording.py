@@ -10,6 +10,8 @@ when complete, so an interrupted write never leaves a truncated file under the f
 from __future__ import annotations
 
 import contextlib
+import shutil
+import sys
 import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -51,6 +53,16 @@ class RecordingContent:
     versions: Mapping[str, str] = field(default_factory=lambda: package_versions())
     views: Sequence[tuple[str, Sequence[str]]] = DEFAULT_VIEWS
     model: mujoco.MjModel | None = None
+
+
+def viewer_executable() -> str:
+    """The Rerun viewer: ``rerun`` on PATH, else the one installed beside this Python (a
+    virtual environment's ``bin``, on PATH or not); `OutputError` if there is none."""
+    found = shutil.which("rerun") or shutil.which("rerun", path=str(Path(sys.executable).parent))
+    if found is None:
+        raise OutputError("--spawn: no Rerun viewer found (`rerun` is neither on PATH nor "
+                          "beside this Python): pip install rerun-sdk")
+    return found
 
 
 def package_versions() -> dict[str, str]:
@@ -99,8 +111,9 @@ def write(trajectory: Trajectory, content: RecordingContent, path: str | Path | 
     try:
         _write(trajectory, content, path, spawn)
     except RuntimeError as exc:  # what Rerun's sinks raise
-        raise OutputError(f"{path if path is not None else '--spawn'}: cannot write "
-                          f"({' '.join(str(exc).split())})") from None
+        where = " and ".join([*([str(path)] if path is not None else []),
+                              *(["--spawn"] if spawn else [])])
+        raise OutputError(f"{where}: cannot write ({' '.join(str(exc).split())})") from None
 
 
 def _write(trajectory: Trajectory, content: RecordingContent, path: str | Path | None,
@@ -111,8 +124,9 @@ def _write(trajectory: Trajectory, content: RecordingContent, path: str | Path |
         sinks: list[Any] = []
         if path is not None:
             sinks.append(rr.FileSink(str(stack.enter_context(atomic_path(path)))))
-        if spawn:  # the viewer of this stream (rr.spawn would look for a global one)
-            rec.spawn(connect=False, hide_welcome_screen=True)
+        if spawn:  # for this stream (without `recording`, rr.spawn looks for a global one)
+            rr.spawn(connect=False, hide_welcome_screen=True, recording=rec,
+                     executable_path=viewer_executable())
             sinks.append(rr.GrpcSink())
         rec.set_sinks(*sinks)
         with_scene = content.model is not None and trajectory.body_poses is not None
