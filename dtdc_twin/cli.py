@@ -184,10 +184,10 @@ def _run(args: argparse.Namespace) -> int:
             os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise DtdcError("--spawn: no display to open the Rerun viewer on (DISPLAY is not "
                         "set); write a file with --out and open it with `rerun FILE`")
-    if args.spawn:
-        from dtdc_twin.recording import viewer_executable
+    if args.spawn:  # a viewer that cannot start fails the command before it runs
+        from dtdc_twin.recording import start_viewer
 
-        viewer_executable()
+        start_viewer()
     simulation = assemble(sc, source)
     recorded = out is not None or args.spawn
     with _sample_progress(simulation.n_samples) as progress:

@@ -59,11 +59,13 @@ class EntryDefaults:
 
 
 class KeyedError(ValueError):
-    """A cross-field error raised inside validation, with the key path it is about."""
+    """A cross-field error raised inside validation, with the key path it is about and the
+    other keys it depends on (an override of any of them is named as its source)."""
 
-    def __init__(self, key: str, message: str) -> None:
+    def __init__(self, key: str, message: str, related: tuple[str, ...] = ()) -> None:
         super().__init__(message)
         self.key = key
+        self.related = related
 
 
 def all_positive(v: FloatOrList) -> FloatOrList:
@@ -241,24 +243,26 @@ class ScenarioBase(Strict):
     def _times(self) -> ScenarioBase:
         period, duration, metrics = self.period, self.duration, self.metrics
         if duration < period:
-            raise KeyedError("duration", f"must be at least one period ({period:g} s)")
+            raise KeyedError("duration", f"must be at least one period ({period:g} s)",
+                             ("period",))
         ratio = duration / period
         if ratio > MAX_SAMPLES:
             raise KeyedError("duration", f"gives {ratio:.3g} samples of period {period:g} s "
-                             f"(allowed: at most {MAX_SAMPLES:,})")
+                             f"(allowed: at most {MAX_SAMPLES:,})", ("period",))
         if abs(ratio - round(ratio)) > 1e-9 * ratio:
             raise KeyedError("duration", f"must be a whole number of periods ({period:g} s), "
                              f"got {ratio:.6g} periods: e.g. {math.floor(ratio) * period:g} "
-                             f"or {math.ceil(ratio) * period:g} s")
+                             f"or {math.ceil(ratio) * period:g} s", ("period",))
         if metrics.transient >= duration:
             raise KeyedError("metrics.transient", f"must end before the run does (duration "
-                             f"{duration:g} s), got {metrics.transient:g} s")
+                             f"{duration:g} s), got {metrics.transient:g} s", ("duration",))
         if metrics.final_window > duration:
             raise KeyedError("metrics.final_window",
-                             f"must not exceed duration ({duration} s)")
+                             f"must not exceed duration ({duration} s)", ("duration",))
         if metrics.final_window < period * (1 - 1e-9):
             raise KeyedError("metrics.final_window", f"must hold at least one sample: at "
-                             f"least period ({period:g} s), got {metrics.final_window:g} s")
+                             f"least period ({period:g} s), got {metrics.final_window:g} s",
+                             ("period",))
         return self
 
     def origin(self, key: str, source: str) -> str:

@@ -12,6 +12,12 @@ from dtdc_twin.config import EntryDefaults, KeyedError
 from dtdc_twin.inputs import quote
 
 
+def related_keys(error: Mapping[str, Any]) -> tuple[str, ...]:
+    """The other keys a cross-field error depends on (`KeyedError.related`)."""
+    cause = (error.get("ctx") or {}).get("error")
+    return cause.related if isinstance(cause, KeyedError) else ()
+
+
 def describe(error: Mapping[str, Any], raw: Any, root: type[BaseModel]) -> tuple[str, str]:
     """(key path, message) for one pydantic error of validating `raw` as `root`, allowed
     values spelt out."""

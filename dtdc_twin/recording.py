@@ -11,7 +11,11 @@ from __future__ import annotations
 
 import contextlib
 import shutil
+import socket
+import subprocess
 import sys
+import tempfile
+import time
 import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -32,6 +36,12 @@ from dtdc_twin.trajectory import Trajectory
 
 APP_ID = "dtdc_twin"
 TIMELINE = "sim_time"
+#: Where `--spawn` finds its viewer: Rerun's default port, on the loopback interface.
+VIEWER_PORT = 9876
+VIEWER_URL = f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
+#: How long a new viewer must stay up after it listens [s]: it opens its window after its
+#: port, and exits if it cannot (no display, no usable graphics).
+VIEWER_SETTLE = 2.0
 
 @dataclass(frozen=True)
 class RecordingContent:
@@ -63,6 +73,43 @@ def viewer_executable() -> str:
         raise OutputError("--spawn: no Rerun viewer found (`rerun` is neither on PATH nor "
                           "beside this Python): pip install rerun-sdk")
     return found
+
+
+def start_viewer(timeout: float = 15.0) -> None:
+    """Make sure a Rerun viewer listens on `VIEWER_PORT` (loopback): the one already
+    there, or a new one, started detached, waited for until it listens. A viewer that
+    cannot start (no display, no usable graphics) is an `OutputError` with its first line
+    of complaint, before anything runs."""
+    if _listening(VIEWER_PORT):
+        return
+    with tempfile.TemporaryFile() as log:
+        viewer = subprocess.Popen(
+            [viewer_executable(), "--port", str(VIEWER_PORT), "--expect-data-soon"],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log,
+            start_new_session=True)
+        deadline, listened = time.monotonic() + timeout, None
+        while time.monotonic() < deadline:
+            if listened is None and _listening(VIEWER_PORT):
+                listened = time.monotonic()
+            if listened is not None and time.monotonic() > listened + VIEWER_SETTLE:
+                return  # it listens, and its window opened (or it would have exited)
+            code = viewer.poll()
+            if code is not None:
+                log.seek(0)
+                lines = log.read().decode(errors="replace").strip().splitlines()
+                why = f": {' '.join(lines[-1].split())[:200]}" if lines else ""
+                raise OutputError(f"--spawn: the Rerun viewer could not start (exit code "
+                                  f"{code}){why}")
+            time.sleep(0.1)
+        viewer.terminate()
+        raise OutputError(f"--spawn: the Rerun viewer did not listen on port {VIEWER_PORT} "
+                          f"within {timeout:g} s")
+
+
+def _listening(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.settimeout(0.2)
+        return probe.connect_ex(("127.0.0.1", port)) == 0
 
 
 def package_versions() -> dict[str, str]:
@@ -124,10 +171,8 @@ def _write(trajectory: Trajectory, content: RecordingContent, path: str | Path |
         sinks: list[Any] = []
         if path is not None:
             sinks.append(rr.FileSink(str(stack.enter_context(atomic_path(path)))))
-        if spawn:  # for this stream (without `recording`, rr.spawn looks for a global one)
-            rr.spawn(connect=False, hide_welcome_screen=True, recording=rec,
-                     executable_path=viewer_executable())
-            sinks.append(rr.GrpcSink())
+        if spawn:  # the viewer `start_viewer` started (or found) before the run
+            sinks.append(rr.GrpcSink(VIEWER_URL))
         rec.set_sinks(*sinks)
         with_scene = content.model is not None and trajectory.body_poses is not None
         rec.send_blueprint(blueprint(trajectory, content.views, with_scene))

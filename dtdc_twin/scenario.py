@@ -21,7 +21,7 @@ from pydantic import ValidationError
 
 from dtdc_twin import machines
 from dtdc_twin.config import ScenarioBase, UniformUncertainty, origin
-from dtdc_twin.config_errors import default_value, describe, names
+from dtdc_twin.config_errors import default_value, describe, names, related_keys
 from dtdc_twin.errors import ScenarioError
 from dtdc_twin.inputs import load_yaml, quote, read_text
 
@@ -66,7 +66,9 @@ def validate(raw: Mapping[str, Any], source: str,
     except ValidationError as exc:
         error = exc.errors(include_url=False)[0]
         key, message = describe(error, raw, cls)
-        raise ScenarioError(origin(overridden, key, source), key, message) from None
+        where = next((o for k in (key, *related_keys(error))
+                      if (o := origin(overridden, k, source)) != source), source)
+        raise ScenarioError(where, key, message) from None
     scenario._overrides = overridden
     _check_uncertain_keys(scenario, raw, source, overridden)
     return scenario

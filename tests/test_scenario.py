@@ -32,8 +32,7 @@ def test_every_shipped_scenario_loads_and_assembles(path: Path) -> None:
      "uncertainty, seed)"),
     ("controller.kind=lqr", "--set controller.kind=lqr: controller.kind: unknown kind "
      "'lqr' (allowed: dt_tdc, continuous_tdc, naive_tdc)"),
-    ("period=fast", "--set period=fast: period: must be a valid number, unable to parse "
-     "string as a number, got 'fast'"),
+    ("period=fast", "--set period=fast: period: must be a valid number, got 'fast'"),
     ("period=-0.1", "--set period=-0.1: period: must be greater than 0"),
     ("duration=0.01", "--set duration=0.01: duration: must be at least one period (0.04 s)"),
     ("reference.time_constant=[1, 0]",
@@ -96,7 +95,7 @@ def test_errors_found_at_assembly_name_the_override() -> None:
 def test_continuous_delay_must_be_a_multiple_of_the_period() -> None:
     with pytest.raises(ScenarioError, match=r"controller\.delay: must be an integer multiple "
                        r"\(>= 2\) of period: delay 0\.05 s, period 0\.03 s"):
-        scenario.load(FIRST_ORDER / "fig1_continuous_tdc.yaml", ["period=0.03"])
+        scenario.load(FIRST_ORDER / "fig1_continuous_tdc.yaml", ["period=0.03", "duration=3"])
 
 
 def test_missing_key_and_yaml_syntax(tmp_path: Path) -> None:

@@ -56,12 +56,12 @@ class FirstOrderScenario(ScenarioBase):
                 raise KeyedError(
                     "controller.delay",
                     f"must be an integer multiple (>= 2) of period: delay {c.delay} s, "
-                    f"period {self.period} s")
+                    f"period {self.period} s", ("period",))
             if ratio > MAX_DELAY_SAMPLES or c.delay > self.duration:
                 raise KeyedError(
                     "controller.delay", f"is {ratio:.3g} samples of period {self.period:g} s "
                     f"(allowed: at most {MAX_DELAY_SAMPLES:,} samples and at most the "
-                    f"duration, {self.duration:g} s)")
+                    f"duration, {self.duration:g} s)", ("period", "duration"))
         return self
 
     @model_validator(mode="after")
@@ -71,5 +71,5 @@ class FirstOrderScenario(ScenarioBase):
         if steps > MAX_RK4_STEPS:
             raise KeyedError("plant.max_step", f"gives {steps:.3g} RK4 steps for the run "
                              f"({per_period:.3g} per period; allowed: at most "
-                             f"{MAX_RK4_STEPS:,})")
+                             f"{MAX_RK4_STEPS:,})", ("period", "duration"))
         return self
