@@ -87,8 +87,9 @@ def first_order(report: Report) -> None:
                  [(n, s.status, s.peak_error, s.peak_error_after, s.final_error)
                   for n, _, s, _ in runs + runs2])
     base = scenario.load(FO / "fig2_dt_tdc_T004.yaml", ["duration=20", "metrics.transient=5",
+                                                         "metrics.final_window=2",
                                                          "metrics.max_abs_error=2"])
-    periods = [0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.7, 1.0, 1.5, 2.0]
+    periods = [0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.8, 1.0, 1.25, 2.0]  # each divides 20 s
     rows = sweep(base, {"period": periods, "controller.kind": ["dt_tdc", "naive_tdc"]}, "report")
     plot_sweep(rows, "period", "peak_error_after", "controller.kind",
                report.figure("first_order_period_sweep.png", "stability in T"),

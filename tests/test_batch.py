@@ -61,7 +61,8 @@ def assert_same_run(a: Trajectory, b: Trajectory) -> None:
 @pytest.mark.parametrize("machine", list(VARIANTS))
 def test_each_simulation_of_a_batch_is_the_run_alone(machine: str) -> None:
     path, variants = VARIANTS[machine]
-    scenarios = [scenario.load(path, [*v, "duration=1.5"]) for v in variants]
+    scenarios = [scenario.load(path, [*v, "duration=1.6", "metrics.transient=0.5"])
+                 for v in variants]
     assert len(batches(scenarios)) == 1  # they do share one batch
     together = run_batch(assemble(scenarios, [str(path)] * len(scenarios)), poses=True)
     for sc, trajectory in zip(scenarios, together, strict=True):

@@ -68,7 +68,8 @@ def test_divergence_ends_the_episode_as_terminal() -> None:
 
 
 def test_the_episode_ends_after_the_duration_and_the_next_one_repeats_it() -> None:
-    sc = scenario.load(FIG2_T04, ["sensors.noise_std=0.01", "duration=2.0"])
+    sc = scenario.load(FIG2_T04, ["sensors.noise_std=0.01", "duration=2.0",
+                                  "metrics.transient=1.0"])
     env, controller = make_environment(sc), assemble(sc).controller
     first, _ = rollout(env, controller)
     assert len(first) == sc.n_samples + 1 == 6

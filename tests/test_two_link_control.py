@@ -98,7 +98,7 @@ def test_manipulator_form_is_eqs_13_to_15() -> None:
 
 
 def test_period_must_divide_into_physics_steps() -> None:
-    sc = scenario.load(DT_TDC, ["period=0.0505"])
+    sc = scenario.load(DT_TDC, ["period=0.0505", "duration=5.05"])
     with pytest.raises(ScenarioError, match=r"^--set period=0\.0505: period: 0\.0505 s is not "
                        r"an integer multiple of the physics timestep 0\.001 s"):
         assemble(sc, str(DT_TDC))
