@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from dtdc_twin import __version__
-from dtdc_twin.errors import DtdcError, OutputError, ScenarioError
+from dtdc_twin.errors import DtdcError, OutputError, ScenarioError, quiet_numerics
 from dtdc_twin.output import check_writable, transaction
 
 EXIT_USAGE = 2
@@ -34,6 +34,7 @@ MAX_IDENTIFY_TIME = 10.0
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     os.environ.setdefault("RUST_LOG", "off")  # Rerun's own log lines: the error is ours
+    quiet_numerics()
     try:
         with transaction():
             return int(args.command(args))

@@ -14,7 +14,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
-from dtdc_twin.errors import DtdcError
+from dtdc_twin.errors import DtdcError, quiet_numerics
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -71,6 +71,7 @@ def _start_worker(parent: int) -> None:
     that started the pool) does, however it ends."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ["DTDC_TWIN_THREADS"] = "1"
+    quiet_numerics()
     threading.Thread(target=_exit_with, args=(parent,), daemon=True,
                      name="dtdc-twin-parent-watch").start()
 

@@ -5,8 +5,16 @@ The CLI turns a `DtdcError` into one line on stderr and a non-zero exit, never a
 
 from __future__ import annotations
 
+import warnings
+
 #: Longest source (a file name, an override) an error message spells out [characters].
 MAX_SOURCE = 120
+
+
+def quiet_numerics() -> None:
+    """No numpy overflow or invalid-value warnings from this package's code: a run that
+    goes non-finite is stopped and its status says so (`dtdc_twin.simulation.Stepper`)."""
+    warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"dtdc_twin(\.|$)")
 
 
 class DtdcError(Exception):
