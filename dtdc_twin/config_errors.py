@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from types import UnionType
 from typing import Annotated, Any, Union, get_args, get_origin
@@ -44,7 +45,8 @@ def describe(error: Mapping[str, Any], raw: Any, root: type[BaseModel]) -> tuple
     if kind == "literal_error" and path and path[-1] == "kind":  # a section of one kind
         allowed = str(ctx.get("expected", "")).replace("'", "")
         return key, f"unknown kind {quote(value)} (allowed: {allowed})"
-    message = str(error["msg"]).removeprefix("Value error, ").replace("Input should be", "must be")
+    message = re.sub(r"^(Input|String|Value|List|Tuple|Dictionary) should ", "must ",
+                     str(error["msg"]).removeprefix("Value error, "))
     if kind.endswith(("_type", "_parsing")):
         message = f"{message}, got {quote(value)}"
     return key, " ".join(message.split())
