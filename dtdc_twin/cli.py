@@ -59,8 +59,10 @@ class _HelpFormatter(argparse.HelpFormatter):
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
-        if "%(default)" not in text and "default" not in text and action.default not in (
-                None, False, [], argparse.SUPPRESS) and action.option_strings:
+        meaningless = action.default is None or action.default is False or action.default in (
+            [], argparse.SUPPRESS)
+        if "%(default)" not in text and "default" not in text and not meaningless \
+                and action.option_strings:
             text += " (default: %(default)s)"
         return text
 

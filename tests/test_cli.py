@@ -2,17 +2,28 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
+from dtdc_twin import scenario
+from dtdc_twin.assemble import simulate
 from dtdc_twin.cli import main
+from dtdc_twin.paths import SCENARIOS_DIR
+from dtdc_twin.sweep import parse_grid, parse_uncertain, plan
 from tests.helpers import FIRST_ORDER
 
 BASE = FIRST_ORDER / "fig2_dt_tdc_T04.yaml"
+CONTINUOUS = FIRST_ORDER / "fig1_continuous_tdc.yaml"
+EXCAVATOR = SCENARIOS_DIR / "excavator" / "levelling_dt_tdc_0kg.yaml"
+PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def test_run_prints_the_summary_and_writes_the_recording(
@@ -86,3 +97,145 @@ def test_spawn_without_a_display_is_a_clear_error(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(sys, "platform", "linux")
     assert main(["run", str(BASE), "--spawn", "--no-record"]) == 2
     assert "--spawn: no display" in capsys.readouterr().err
+
+
+def test_list_elements_are_addressed_one_by_one_from_the_type_default() -> None:
+    from dtdc_twin.machines.excavator import hydraulic_params
+    from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
+
+    default = HydraulicParams().dead_zone
+    sc = scenario.load(EXCAVATOR, ["plant.hydraulics.dead_zone[1]=0.3"])
+    assert sc.plant.hydraulics["dead_zone"] == (default[0], 0.3, default[2])
+    broadcast = scenario.load(EXCAVATOR, ["plant.hydraulics.dead_zone=0.1"])
+    assert hydraulic_params(broadcast.plant, "f").dead_zone == (0.1, 0.1, 0.1)
+    grid = plan(scenario.load(EXCAVATOR), parse_grid(["plant.hydraulics.dead_zone[0]=0.1,0.3"]),
+                "f")
+    assert [t.scenario.plant.hydraulics["dead_zone"][0] for t in grid] == [0.1, 0.3]
+    drawn = plan(scenario.load(EXCAVATOR), {}, "f", samples=2,
+                 uncertain=parse_uncertain(["plant.hydraulics.dead_zone[2]=uniform:0.2:0.3"]))
+    assert all(0.2 <= t.scenario.plant.hydraulics["dead_zone"][2] <= 0.3 for t in drawn)
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ("plant.hydraulics.dead_zone=[0.1, 0.2]", "plant.hydraulics.dead_zone: needs 3 values "
+     "(one per valve: boom, stick, bucket) or one for all, got 2"),
+    ("plant.hydraulics.dead_zone[3]=0.1", "plant.hydraulics.dead_zone.3: index out of range "
+     "(allowed: 0 … 2)"),
+    ("plant.q0[0]=0.1", "plant.q0: is not set, so it has no element [0]: give the whole list"),
+    ("plant.payload_mass[0]=1", "plant.payload_mass: is not a list, it has no element [0]"),
+])
+def test_element_errors_name_the_override(override: str, message: str,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", str(EXCAVATOR), "--set", override]) == 2
+    assert capsys.readouterr().err == f"dtdc-twin: error: --set {override}: {message}\n"
+
+
+def test_an_unknown_key_names_the_override(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", str(BASE), "--set", "nonexistent.key=3"]) == 2
+    assert capsys.readouterr().err.startswith(
+        "dtdc-twin: error: --set nonexistent.key=3: nonexistent: unknown key (allowed: name,")
+
+
+def test_identify_writes_under_runs_unless_told(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["identify", str(EXCAVATOR), "--points", "5", "--settle", "0.1",
+                 "--window", "0.04"]) == 0
+    written = tmp_path / "runs" / "levelling_dt_tdc_0kg_characteristic.csv"
+    assert f"valve characteristic: {written.relative_to(tmp_path)}" in capsys.readouterr().out
+    assert written.read_text().startswith("u,v_boom,v_stick,v_bucket")
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["run", str(BASE), "--no-record"]])
+def test_help_and_an_unrecorded_run_import_neither_rerun_nor_matplotlib(argv: list[str]) -> None:
+    code = ("import sys\nfrom dtdc_twin.cli import main\ntry:\n    main(sys.argv[1:])\n"
+            "except SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('rerun', 'matplotlib') if m in sys.modules))")
+    result = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True,
+                            text=True, check=True)
+    assert result.stdout.splitlines()[-1] == "[]"
+
+
+@pytest.mark.parametrize("command", ["run", "compare", "check", "sweep", "identify", "report"])
+def test_every_positional_has_help_and_defaults_are_shown(
+        command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    positional = text.partition("positional arguments:")[2].partition("options:")[0]
+    assert command == "report" or "scenario" in positional and (
+        "YAML" in positional or "excavator scenario" in positional)
+    defaults = {"sweep": ["--seed SEED seed of the samples' generator (default: 0)",
+                          "(default: peak_error_after)"],
+                "identify": ["(default: 41)", "(default: 0.3)", "(default: runs/<name>_"],
+                "report": ["(default: docs/figures)"], "run": ["(default: runs/<name>.rrd)"]}
+    for expected in defaults.get(command, []):
+        assert expected in text
+
+
+def test_a_long_run_shows_progress_on_a_terminal() -> None:
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    leader, follower = pty.openpty()  # stderr is a terminal; the run takes about 2 s
+    fcntl.ioctl(follower, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+    child = subprocess.Popen([sys.executable, "-m", "dtdc_twin.cli", "run", str(CONTINUOUS),
+                              "--no-record"], stderr=follower, stdout=subprocess.PIPE)
+    os.close(follower)
+    shown = b""
+    try:
+        with contextlib.suppress(OSError):  # EIO once the child has closed the terminal
+            while chunk := os.read(leader, 65536):
+                shown += chunk
+        out, _ = child.communicate(timeout=120)
+    finally:
+        os.close(leader)
+        child.kill()
+    assert b"sample" in shown and b"%" in shown
+    assert b"converged" in out
+
+
+def test_sweep_plot_scales_follow_the_data() -> None:
+    from dtdc_twin.plots import _scale
+
+    assert _scale([0.0, 0.2]) == "linear"  # a zero stays on the plot
+    assert _scale([0.1, 0.2, 0.4]) == "linear"
+    assert _scale([0.01, 0.1, 2.0]) == "log"
+    assert _scale([-1.0, 5.0]) == "linear"
+
+
+def test_a_zero_grid_value_is_a_plotted_point(tmp_path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    from dtdc_twin.plots import plot_sweep
+
+    rows = [{"plant.x0": x, "status": "converged", "peak_error": 0.1 + x, "sample": i}
+            for x in (0.0, 0.2) for i in range(3)]
+    rows[1]["peak_error"] = 0.3
+    shown: list[Any] = []
+    original = plt.close
+    plt.close = lambda fig: shown.append(fig)  # type: ignore[assignment,misc]
+    try:
+        plot_sweep(rows, "plant.x0", "peak_error", None, tmp_path / "p.png", "t")
+    finally:
+        plt.close = original  # type: ignore[assignment]
+    ax = shown[0].axes[0]
+    assert ax.get_xscale() == "linear" and list(ax.lines[0].get_xdata()) == [0.0, 0.2]
+    assert len(ax.collections) == 1  # the band of the samples' spread
+    assert (tmp_path / "p.png").read_bytes()[:8] == PNG
+
+
+def test_a_first_overshoot_within_the_transient_is_no_divergence() -> None:
+    """The naive law at T = 0.4 s overshoots 1.009 at t = 0.8 s, inside the 1.5 s
+    transient; its oscillation grows from then on and leaves the bound 1 at t = 2.8 s."""
+    sc = scenario.load(FIRST_ORDER / "fig1_naive_tdc.yaml", ["period=0.4", "duration=16"])
+    trajectory = simulate(sc)
+    assert trajectory.status == "diverged" and trajectory.diverged_at == pytest.approx(2.8)
+    error = np.abs(trajectory["error"][:, 0])
+    assert error[trajectory.t <= sc.metrics.transient].max() > sc.metrics.max_abs_error
+    dt_tdc = simulate(scenario.load(FIRST_ORDER / "fig2_dt_tdc_T04.yaml",
+                                    ["period=2.0", "duration=20", "metrics.transient=3",
+                                     "metrics.max_abs_error=1", "metrics.final_window=2"]))
+    assert dt_tdc.diverged_at is None  # its first sample's error, 1.23, is in the transient
