@@ -17,7 +17,7 @@ import os
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from dtdc_twin import __version__
 from dtdc_twin.errors import DtdcError, OutputError, ScenarioError, quiet_numerics
@@ -54,6 +54,15 @@ def _one_line(text: str) -> str:
     return text if len(text) <= MAX_ERROR else text[: MAX_ERROR - 1] + "…"
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line too (argparse prints the usage block first)."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"dtdc-twin: error: {self.prog}: {_one_line(message)} (see {self.prog} --help)",
+              file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
 class _HelpFormatter(argparse.HelpFormatter):
     """Help that shows each option's default, where it has a meaningful one."""
 
@@ -84,7 +93,7 @@ def _print_json(value: Any) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="dtdc-twin", description="Digital twin of a hydraulic excavator arm under "
         "discrete-time Time Delay Control: run scenarios headless, record them to Rerun.",
         formatter_class=_HelpFormatter)
@@ -97,7 +106,7 @@ def _parser() -> argparse.ArgumentParser:
                                    formatter_class=_HelpFormatter)
 
     scenario_help = "the scenario YAML file"
-    overrides = argparse.ArgumentParser(add_help=False)
+    overrides = _Parser(add_help=False)
     overrides.add_argument("--set", dest="overrides", action="append", default=[],
                            metavar="KEY=VALUE",
                            help="override a scenario key, e.g. --set period=0.02 (repeatable)")
@@ -444,13 +453,13 @@ def _sample_progress(total: int) -> Iterator[Callable[[int], None] | None]:
 
 
 def _progress(rows: Iterator[dict[str, Any]], total: int) -> Iterator[dict[str, Any]]:
-    """The finished rows, with a progress bar and an ETA on stderr."""
+    """The finished rows, with a progress bar and an ETA on stderr when it is a terminal."""
     from tqdm import tqdm
 
     if not total:
         print("dtdc-twin: nothing to run, every run is in the results already", file=sys.stderr)
     with tqdm(total=total, unit="run", file=sys.stderr, dynamic_ncols=True,
-              disable=not total) as bar:
+              disable=not total or not sys.stderr.isatty()) as bar:
         for row in rows:
             bar.set_postfix_str(str(row.get("status"))[:40], refresh=False)
             bar.update()

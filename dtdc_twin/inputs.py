@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+import yaml.reader
 from yaml.composer import ComposerError
 from yaml.constructor import ConstructorError
 
@@ -141,7 +142,12 @@ def _expanded_size(node: Any, sizes: dict[int, int]) -> int:
 def load_yaml(text: str, source: str) -> Any:
     """The value of one YAML document, or `ScenarioError` naming `source` (with the line of a
     syntax error)."""
-    loader = _GuardedLoader(text)
+    try:
+        loader = _GuardedLoader(text)
+    except yaml.reader.ReaderError as exc:  # a character YAML does not take (NUL, …)
+        line = text.count("\n", 0, exc.position) + 1
+        raise _error(source, f"not valid YAML: character #x{exc.character:04x} at line {line} "
+                     "(allowed: printable characters)") from None
     try:
         node = loader.get_single_node()
         if node is None:
