@@ -100,7 +100,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"dtdc_twin {__version__}")
     commands = parser.add_subparsers(required=True, metavar="COMMAND")
 
-    def command(name: str, text: str, *parents: argparse.ArgumentParser
+    def command(name: str, text: str, *parents: _Parser
                 ) -> argparse.ArgumentParser:
         return commands.add_parser(name, parents=list(parents), help=text, description=text,
                                    formatter_class=_HelpFormatter)
@@ -144,6 +144,13 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"averaging window [s] (a period … {MAX_IDENTIFY_TIME:g})")
     p.set_defaults(command=_identify)
 
+    p = command("export", "write a recording's time series as one table")
+    p.add_argument("recording", type=Path, help="a run's .rrd recording")
+    p.add_argument("--out", type=Path, required=True,
+                   help="the table: .parquet or .csv (columns sim_time [s], "
+                   "<series>/<channel>)")
+    p.set_defaults(command=_export)
+
     p = command("report", "regenerate every reproduced paper figure and its numbers")
     p.add_argument("--out", type=Path, default=Path("docs/figures"),
                    help="folder for the PNGs and report.md (default: docs/figures)")
@@ -152,6 +159,19 @@ def _parser() -> argparse.ArgumentParser:
     p = command("check", "validate scenarios without running", overrides)
     p.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
     p.set_defaults(command=_check)
+
+    p = command("robustness", "run a scenario's controller at several payloads, check bounds "
+                "(exit 1 if one is exceeded)", overrides)
+    p.add_argument("scenario", type=Path, help=scenario_help)
+    p.add_argument("--payloads", metavar="M1,M2,...",
+                   help="payload masses [kg] (default: the machine's, e.g. 0,100,300,600,1000 "
+                   "for the arm)")
+    p.add_argument("--bound", dest="bounds", action="append", default=[],
+                   metavar="NAME[@PAYLOAD]=LIMIT",
+                   help="e.g. peak_error_rad=0.08 or peak_error_ratio@300=3.5 (repeatable; "
+                   "an unknown NAME lists them all)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(command=_robustness)
 
     p = command("sweep", "run a scenario over a grid of keys and Monte-Carlo samples",
                 overrides)
@@ -295,6 +315,14 @@ def _identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from dtdc_twin.export import export
+
+    rows = export(args.recording, args.out)  # the output is checked before the input is read
+    print(f"{rows} samples: {args.out}")
+    return 0
+
+
 def _report(args: argparse.Namespace) -> int:
     import time
 
@@ -323,6 +351,20 @@ def _check(args: argparse.Namespace) -> int:
         print(f"ok: {path} ({sc.name}: {sc.controller.kind} on {sc.plant.kind}, "
               f"T = {sc.period:g} s, {sc.n_samples} samples)")
     return 0
+
+
+def _robustness(args: argparse.Namespace) -> int:
+    from dtdc_twin import robustness, scenario
+
+    sc = scenario.load(args.scenario, args.overrides)
+    payloads = None if args.payloads is None else robustness.parse_payloads(args.payloads)
+    result = robustness.check(sc, str(args.scenario), payloads,
+                              robustness.parse_bounds(args.bounds))
+    if args.json:
+        _print_json(result.as_dict())
+    else:
+        print(result.table())
+    return 0 if result.passed else 1
 
 
 def _sweep(args: argparse.Namespace) -> int:

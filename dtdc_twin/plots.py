@@ -52,6 +52,10 @@ def plot_runs(runs: Sequence[tuple[str, Trajectory]], path: str | Path,
     _save(fig, path)
 
 
+#: How the status of a run that did not finish begins.
+_FAILED = ("diverged", "failed", "error")
+
+
 def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
                group_key: str | None, path: str | Path, title: str) -> None:
     """`metric` against the numeric `x_key`, one line per value of `group_key`: the mean
@@ -100,7 +104,7 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], x_key: str, metric: str,
 def _ok(row: Mapping[str, Any], metric: str) -> bool:
     """A run that did not diverge or fail, with a finite `metric`."""
     value = row.get(metric)
-    return not str(row.get("status")).startswith(("diverged", "error")) and isinstance(
+    return not str(row.get("status")).startswith(_FAILED) and isinstance(
         value, int | float) and bool(np.isfinite(value))
 
 
@@ -122,7 +126,7 @@ def plot_heatmap(rows: Sequence[Mapping[str, Any]], x_key: str, y_key: str, metr
     crosses = []
     for row in rows:
         at = (ys.index(float(row[y_key])), xs.index(float(row[x_key])))
-        if str(row["status"]).startswith(("diverged", "error")):
+        if str(row["status"]).startswith(_FAILED):
             crosses.append(at)
         else:
             cells[at] = float(row[metric])

@@ -163,8 +163,8 @@ def test_every_positional_has_help_and_defaults_are_shown(
         main([command, "--help"])
     text = " ".join(capsys.readouterr().out.split())
     positional = text.partition("positional arguments:")[2].partition("options:")[0]
-    assert command == "report" or "scenario" in positional and (
-        "YAML" in positional or "excavator scenario" in positional)
+    assert command == "report" or ("scenario" in positional and (
+        "YAML" in positional or "excavator scenario" in positional))
     defaults = {"sweep": ["--seed SEED seed of the samples' generator (default: 0)",
                           "(default: peak_error_after)"],
                 "identify": ["(default: 41)", "(default: 0.3)", "(default: runs/<name>_"],

@@ -19,6 +19,7 @@ from dtdc_twin.config import (
     all_positive,
 )
 from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
+from dtdc_twin.plugin_config import ControllerKinds, PluginControllerConfig
 from dtdc_twin.signals import Signal
 
 
@@ -81,7 +82,8 @@ class JoystickConfig(Strict):
         return all_positive(v)
 
 
-ExcavatorController = Annotated[CylinderTDCConfig | ValvePIConfig, Field(discriminator="kind")]
+ExcavatorController = Annotated[CylinderTDCConfig | ValvePIConfig | PluginControllerConfig,
+                                ControllerKinds("excavator")]
 
 
 class ExcavatorScenario(ScenarioBase):

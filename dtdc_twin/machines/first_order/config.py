@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import model_validator
 
 from dtdc_twin.config import (
     ContinuousTDCConfig,
@@ -18,6 +18,7 @@ from dtdc_twin.config import (
     ScenarioBase,
     Strict,
 )
+from dtdc_twin.plugin_config import ControllerKinds, PluginControllerConfig
 from dtdc_twin.signals import Signal
 
 
@@ -36,8 +37,9 @@ MAX_DELAY_SAMPLES = 10_000
 MAX_RK4_STEPS = 1_000_000
 
 
-FirstOrderController = Annotated[DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig,
-                                 Field(discriminator="kind")]
+FirstOrderController = Annotated[
+    DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig | PluginControllerConfig,
+    ControllerKinds("first_order")]
 
 
 class FirstOrderScenario(ScenarioBase):
