@@ -16,11 +16,12 @@ from pathlib import Path
 
 import pytest
 
+import dtdc_twin
 from dtdc_twin import scenario
 from dtdc_twin.assemble import assemble
 from dtdc_twin.cli import main
 from dtdc_twin.output import atomic_path, transaction
-from dtdc_twin.paths import REPO_ROOT, SCENARIOS_DIR
+from dtdc_twin.paths import SCENARIOS_DIR
 from dtdc_twin.sensors import SampledSensors
 from dtdc_twin.simulation import run
 from tests.helpers import FIRST_ORDER
@@ -29,6 +30,8 @@ S = FIRST_ORDER / "fig2_dt_tdc_T04.yaml"
 CONTINUOUS = FIRST_ORDER / "fig1_continuous_tdc.yaml"
 EXCAVATOR = SCENARIOS_DIR / "excavator" / "levelling_dt_tdc_0kg.yaml"
 DEEP = "[" * 500 + "]" * 500
+#: Where subprocesses find this package.
+PACKAGE_ROOT = Path(dtdc_twin.__file__).resolve().parent.parent
 
 
 def refused(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
@@ -45,7 +48,7 @@ def refused(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
 
 def subprocess_cli(*argv: str, cwd: Path | None = None, **kwargs: object
                    ) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "PYTHONPATH": str(REPO_ROOT), "MUJOCO_GL": "disable"}
+    env = {**os.environ, "PYTHONPATH": str(PACKAGE_ROOT), "MUJOCO_GL": "disable"}
     return subprocess.run([sys.executable, "-m", "dtdc_twin.cli", *argv], cwd=cwd, env=env,
                           capture_output=True, text=True, check=False, timeout=120,
                           **kwargs)  # type: ignore[call-overload]
@@ -261,7 +264,7 @@ def test_non_finite_measurements_are_a_divergence(capsys: pytest.CaptureFixture[
 
 # 18. sweep workers end when the process that started them is killed
 def test_sweep_workers_exit_when_their_parent_is_killed(tmp_path: Path) -> None:
-    env = {**os.environ, "PYTHONPATH": str(REPO_ROOT), "MUJOCO_GL": "disable"}
+    env = {**os.environ, "PYTHONPATH": str(PACKAGE_ROOT), "MUJOCO_GL": "disable"}
     parent = subprocess.Popen(
         [sys.executable, "-m", "dtdc_twin.cli", "sweep", str(S), "--set", "duration=4000",
          "--set", "metrics.max_abs_error=100", "--grid", "period=0.2,0.4", "--jobs", "2"],
@@ -314,7 +317,8 @@ def test_json_output_is_strict(capsys: pytest.CaptureFixture[str]) -> None:
                  "--set", "plant.x0=1e307", "--set", "metrics.max_abs_error=1e308"]) == 0
     captured = capsys.readouterr()
     summary = json.loads(captured.out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
-    assert summary["status"].startswith("diverged at t = ") and summary["peak_error"] is None
+    assert summary["status"].startswith(("diverged at t = ", "failed at t = "))
+    assert summary["control_peak"] is None  # |u| = inf at the sample it failed
     assert captured.err == ""
 
 

@@ -190,7 +190,7 @@ def test_the_command_line_writes_results_a_heat_map_and_recordings(
     assert sorted(p.stem for p in (out / "runs").glob("*.rrd")) == sorted(rows)
     table = captured.out.splitlines()
     assert "over the samples of each point" in table[0] and len(table) == 3 + 4
-    assert "8/8" in captured.err
+    assert captured.err == ""  # the progress bar is drawn on a terminal only
     assert main(args) == 0  # resumed: nothing left to run, the same table
     again = capsys.readouterr()
     assert "nothing to run" in again.err and again.out == captured.out
