@@ -318,7 +318,7 @@ def test_json_output_is_strict(capsys: pytest.CaptureFixture[str]) -> None:
     captured = capsys.readouterr()
     summary = json.loads(captured.out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
     assert summary["status"].startswith(("diverged at t = ", "failed at t = "))
-    assert summary["control_peak"] is None  # |u| = inf at the sample it failed
+    assert summary["rms_error"] is None and summary["control_rms"] is None  # overflowed
     assert captured.err == ""
 
 
