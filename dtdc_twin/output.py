@@ -92,6 +92,17 @@ def transaction() -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def outside_transaction() -> Iterator[None]:
+    """Outputs written inside the block are renamed into place at once, whatever the
+    enclosing `transaction` (a sweep's per-run recordings, kept with its finished rows)."""
+    token = _active.set(None)
+    try:
+        yield
+    finally:
+        _active.reset(token)
+
+
+@contextlib.contextmanager
 def atomic_path(path: str | Path, immediate: bool = False) -> Iterator[Path]:
     """Yield a temporary path beside `path`; rename it to `path` if the block succeeds (at
     the end of the enclosing `transaction`, unless `immediate`), delete it otherwise. An

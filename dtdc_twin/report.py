@@ -181,7 +181,6 @@ SECTIONS = (first_order, two_link, excavator)
 
 def generate(out: Path, progress: Callable[[str], None] = lambda _: None) -> Path:
     """Run every section into `out`; returns the markdown page."""
-    out.mkdir(parents=True, exist_ok=True)
     report = Report(out, progress)
     for section in SECTIONS:
         section(report)

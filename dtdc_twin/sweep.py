@@ -25,7 +25,7 @@ from dtdc_twin.distributed import map_unordered
 from dtdc_twin.errors import DtdcError, OutputError, ScenarioError
 from dtdc_twin.inputs import load_yaml, read_text
 from dtdc_twin.metrics import Summary, summarize
-from dtdc_twin.output import atomic_path
+from dtdc_twin.output import atomic_path, outside_transaction
 from dtdc_twin.scenario import Scenario, with_overrides
 from dtdc_twin.simulation import run_batch
 from dtdc_twin.trajectory import Trajectory
@@ -257,7 +257,8 @@ def _record(task: Task, trajectory: Trajectory, summary: Summary, path: Path,
     content = recording.RecordingContent(
         f"{task.scenario.name}_{task.key}", dump(task.scenario), summary.as_dict(),
         views=spec.views, model=model)
-    recording.write(trajectory, content, path)
+    with outside_transaction():  # kept with the run's row, whatever the sweep does next
+        recording.write(trajectory, content, path)
 
 
 def failed(row: Mapping[str, Any]) -> bool:
