@@ -134,7 +134,7 @@ def test_controller_is_the_two_stage_cascade_on_strokes_only() -> None:
      r"plant\.hydraulic_substeps: 3 updates per period must divide the 20 physics steps of "
      r"a period"),
     ("controller.characteristic=nowhere.csv", r"controller\.characteristic: nowhere\.csv: "
-     r"not a valve characteristic table"),
+     r"cannot read file \(No such file or directory\)"),
     ("reference.time_constant=[0.04, 0.04, 0.1]", r"--set reference\.time_constant=\[0\.04, "
      r"0\.04, 0\.1\]: reference\.time_constant: the excavator's bucket and cylinder velocity "
      r"dynamics share one time constant \(allowed: a scalar\)"),

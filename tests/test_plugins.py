@@ -142,8 +142,7 @@ def load(*overrides: str) -> scenario.Scenario:
     ("controller.gian=1", "controller.gian: unknown key in controller (allowed: kind, gain, "
      "fail_at, fail_x0, fault)"),
     ("controller.gain=-1", "controller.gain: must be greater than 0"),
-    ("controller.gain=fast", "controller.gain: must be a valid number, unable to parse "
-     "string as a number, got 'fast'"),
+    ("controller.gain=fast", "controller.gain: must be a valid number, got 'fast'"),
     ("controller.fault=explode", "controller.fault: must be 'raise', 'shape', 'nan' or "
      "'diagnostic'"),
     ("controller.kind=lqr", "controller.kind: unknown kind 'lqr' (allowed: dt_tdc, "
