@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import dtdc_twin
@@ -363,3 +364,22 @@ def test_duplicate_keys_and_an_empty_characteristic_are_refused(
         capsys, "check", str(path))
     assert "controller.characteristic: must have at least 1 character" in refused(
         capsys, "check", str(EXCAVATOR), "--set", 'controller.characteristic=""')
+
+
+# found by the property test: a force that makes MuJoCo unstable (it resets the simulation)
+def test_a_simulation_mujoco_finds_unstable_diverges_alone_and_quietly(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capfd: pytest.CaptureFixture[str]) -> None:
+    from dtdc_twin.assemble import simulate_batch
+
+    monkeypatch.chdir(tmp_path)
+    base = scenario.load(EXCAVATOR, ["duration=0.4", "metrics.final_window=0.2"])
+    pushed = scenario.with_overrides(base, ["plant.tip_force={x: {kind: constant, "
+                                            "value: 1e9}}"], "f")
+    alone = simulate_batch([base])[0]
+    unstable, = simulate_batch([pushed])
+    assert unstable.status == "diverged" and unstable.diverged_at == pytest.approx(0.02)
+    again, _ = simulate_batch([base, pushed])
+    for name in alone.series:  # run beside an unstable one, a stable run is unaffected
+        np.testing.assert_array_equal(again[name], alone[name])
+    assert capfd.readouterr().err == "" and not list(tmp_path.iterdir())  # no MUJOCO_LOG.TXT

@@ -6,6 +6,11 @@ chunks, where the machine updates its actuator models (the excavator's hydraulic
 analog sensor low-pass is integrated; an event (a payload picked up or dropped) falling
 inside a chunk splits the stepping there, not the updates, so that no simulation's
 trajectory depends on the others' events.
+
+A simulation that MuJoCo finds unstable (a NaN, infinite or huge acceleration, position,
+velocity or control: MuJoCo then resets it) measures NaN from then on, which ends its run
+as diverged (`dtdc_twin.simulation.Stepper`); MuJoCo's warnings are collected here instead
+of being printed and written to a MUJOCO_LOG.TXT in the working folder.
 """
 
 from __future__ import annotations
@@ -22,6 +27,13 @@ from numpy.typing import NDArray
 
 from dtdc_twin.errors import ParameterError
 from dtdc_twin.plant import Vector
+
+#: MuJoCo's warning messages of this process, in order (see the module's docstring).
+WARNINGS: list[str] = []
+mujoco.set_mju_user_warning(WARNINGS.append)
+#: The warnings that mean a simulation is unstable.
+_UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+             mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADCTRL)
 
 
 @dataclass(frozen=True)
@@ -128,6 +140,8 @@ class MujocoPlant:
         self._pending = [list(e) for e in self.events]
         self._any_pending = any(self._pending)
         self._apply_due_events(0)
+        self.unstable = np.zeros(self.n, dtype=bool)
+        self._warnings_seen = len(WARNINGS)
         self._filtered = self._raw_measurement()
 
     def _set_masses(self) -> None:
@@ -152,6 +166,11 @@ class MujocoPlant:
                 self._filtered = self._filtered + alpha * (self._raw_measurement()
                                                            - self._filtered)
         self.step_count = end
+        if len(WARNINGS) > self._warnings_seen:  # rare: find the simulations concerned
+            self._warnings_seen = len(WARNINGS)
+            for i in np.flatnonzero(~self.unstable):
+                warning = b.get_data(int(i)).warning
+                self.unstable[i] = any(warning[w].number > 0 for w in _UNSTABLE)
 
     @property
     def time(self) -> float:
@@ -181,9 +200,9 @@ class MujocoPlant:
             self.batch.forward(ids=np.array(changed))
 
     def measure(self) -> Vector:
-        if self.filter_time_constant is None:
-            return self._raw_measurement()
-        return self._filtered.copy()
+        y = self._raw_measurement() if self.filter_time_constant is None else \
+            self._filtered.copy()
+        return np.where(self.unstable[:, None], np.nan, y) if self.unstable.any() else y
 
     def _raw_measurement(self) -> Vector:
         """The measured joint positions now, (n, ny) (the jointpos sensors' values)."""
