@@ -37,16 +37,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     quiet_numerics()
     try:
         with transaction():
-            return int(args.command(args))
+            try:
+                return int(args.command(args))
+            except BrokenPipeError:  # e.g. `dtdc-twin run … | head`: the reader left, the
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # outputs
+                return 0  # are complete and kept
     except DtdcError as exc:
         print(f"dtdc-twin: error: {_one_line(str(exc))}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("dtdc-twin: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # e.g. `dtdc-twin run … | head`: the reader left
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
 
 
 def _one_line(text: str) -> str:
