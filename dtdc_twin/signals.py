@@ -13,6 +13,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field, Strict, model_validator
 
+from dtdc_twin.units import Hertz, NonNegativeSeconds, Seconds
+
 #: A number: an int or a float, never a bool nor a string.
 Real = Annotated[float, Strict()]
 
@@ -43,7 +45,7 @@ class Step(_Signal):
     """s(t) = initial for t < time, final afterwards (the step is taken at t = time)."""
 
     kind: Literal["step"]
-    time: Real = Field(0.0, ge=0.0)
+    time: NonNegativeSeconds = 0.0
     initial: Real = 0.0
     final: Real
 
@@ -58,8 +60,8 @@ class Ramp(_Signal):
     """Goes linearly from `initial` at `start` to `final` at `end`, constant outside."""
 
     kind: Literal["ramp"]
-    start: Real = Field(ge=0.0)
-    end: Real
+    start: NonNegativeSeconds
+    end: Seconds
     initial: Real = 0.0
     final: Real
 
@@ -82,7 +84,7 @@ class Piecewise(_Signal):
     value until the next time. Before times[0] and after times[-1] the end values hold."""
 
     kind: Literal["piecewise"]
-    times: tuple[Real, ...] = Field(min_length=1)
+    times: tuple[Seconds, ...] = Field(min_length=1)
     values: tuple[Real, ...] = Field(min_length=1)
     interpolation: Literal["linear", "hold"] = "linear"
 
@@ -111,9 +113,9 @@ class Sine(_Signal):
 
     kind: Literal["sine"]
     amplitude: Real
-    frequency: Real = Field(gt=0.0)
+    frequency: Hertz
     offset: Real = 0.0
-    start: Real = Field(0.0, ge=0.0)
+    start: NonNegativeSeconds = 0.0
 
     def __call__(self, t: ArrayLike) -> NDArray[np.float64]:
         t = np.asarray(t, dtype=float)

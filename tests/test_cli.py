@@ -16,13 +16,12 @@ import pytest
 from dtdc_twin import scenario
 from dtdc_twin.assemble import simulate
 from dtdc_twin.cli import main
-from dtdc_twin.paths import SCENARIOS_DIR
 from dtdc_twin.sweep import parse_grid, parse_uncertain, plan
-from tests.helpers import FIRST_ORDER
+from tests.helpers import EXCAVATOR, FIRST_ORDER
 
 BASE = FIRST_ORDER / "fig2_dt_tdc_T04.yaml"
 CONTINUOUS = FIRST_ORDER / "fig1_continuous_tdc.yaml"
-EXCAVATOR = SCENARIOS_DIR / "excavator" / "levelling_dt_tdc_0kg.yaml"
+LEVELLING = EXCAVATOR / "levelling_dt_tdc_0kg.yaml"
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
@@ -30,10 +29,19 @@ def test_run_prints_the_summary_and_writes_the_recording(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "runs" / "fig2.rrd"
     assert main(["run", str(BASE), "--out", str(out)]) == 0
-    text = capsys.readouterr().out
-    for label in ("status", "converged", "peak error after", "rms error", "final error",
-                  "control rms", "sim time", "wall time", "real time factor"):
-        assert label in text
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split() == ["figure", "value", "unit"]
+    assert lines[2].split() == ["status", "converged"]
+    figures = {line.split()[0]: line.split()[1:] for line in lines[3:-1]}
+    # every figure printed with its unit: x is dimensionless, u and its effort in 1/s
+    assert all(len(cells) == 2 for cells in figures.values())
+    units = {name: cells[1] for name, cells in figures.items()}
+    assert units == {**{f"{f}_x": "1" for f in ("peak_error", "rms_error", "peak_error_after",
+                                                "rms_error_after", "final_error")},
+                     "control_peak_u": "1/s", "control_rms_u": "1/s", "sim_time": "s",
+                     "wall_time": "s", "real_time_factor": "1"}
+    assert figures["sim_time"] == ["8", "s"]
+    assert lines[-1] == f"recording: {out}"
     assert out.stat().st_size > 1000
 
 
@@ -43,6 +51,34 @@ def test_run_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert summary["status"] == "converged"
     assert summary["sim_time"] == pytest.approx(8.0)
     assert summary["recording"] is None
+    numbers = {k for k, v in summary.items() if isinstance(v, float)}
+    assert numbers == set(summary["units"])  # every number has its unit, and only numbers
+    assert summary["units"]["sim_time"] == "s" and summary["units"]["peak_error_x"] == "1"
+
+
+def test_excavator_json_has_no_figure_mixing_units(capsys: pytest.CaptureFixture[str]) -> None:
+    """The excavator's V_x, V_z [m/s] and Ω [rad/s] are judged apart; the tip speed error is
+    the norm of V_x and V_z only."""
+    assert main(["run", str(EXCAVATOR / "levelling_dt_tdc_0kg.yaml"), "--no-record", "--json",
+                 "--set", "duration=3"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    units = summary["units"]
+    assert units["peak_error_vx"] == units["peak_error_vz"] == "m/s"
+    assert units["peak_error_omega"] == units["final_error_omega"] == "rad/s"
+    assert units["peak_error_tip_speed"] == "m/s"
+    assert units["control_peak_u_boom"] == "1" and units["peak_levelling_error"] == "m"
+    assert "peak_error" not in summary  # no max over channels of different units
+    vx, vz = summary["peak_error_vx"], summary["peak_error_vz"]
+    assert max(vx, vz) <= summary["peak_error_tip_speed"] <= (vx**2 + vz**2) ** 0.5
+
+
+def test_compare_table_headers_carry_the_units(capsys: pytest.CaptureFixture[str]) -> None:
+    paths = [str(EXCAVATOR / n) for n in ("levelling_dt_tdc_0kg.yaml", "levelling_pi_0kg.yaml")]
+    assert main(["compare", *paths, "--set", "duration=2"]) == 0
+    header = capsys.readouterr().out.splitlines()[1]
+    for column in ("peak_error_tip_speed [m/s]", "peak_error_omega [rad/s]",
+                   "peak_levelling_error [m]", "rms_velocity_error_boom [m/s]"):
+        assert column in header
 
 
 def test_bad_scenario_is_one_line_exit_2_and_leaves_outputs_alone(tmp_path: Path) -> None:
@@ -81,7 +117,12 @@ def test_sweep_table_csv_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[
     table = capsys.readouterr().out
     assert table.count("converged") >= 2 and "diverged at t =" in table
     rows = csv_path.read_text().splitlines()
-    assert len(rows) == 5 and rows[0].startswith("key,period,controller.kind,status")
+    assert len(rows) == 5 and rows[0].startswith("key,period [s],controller.kind,status,"
+                                                 "peak_error_x [1],")
+    assert "control_peak_u [1/s]" in rows[0] and "wall_time [s]" in rows[0]
+    header = table.splitlines()[1]
+    assert header.split()[:4] == ["period", "[s]", "controller.kind", "status"]
+    assert "peak_error_after_x [1]" in header
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -104,14 +145,14 @@ def test_list_elements_are_addressed_one_by_one_from_the_type_default() -> None:
     from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
 
     default = HydraulicParams().dead_zone
-    sc = scenario.load(EXCAVATOR, ["plant.hydraulics.dead_zone[1]=0.3"])
+    sc = scenario.load(LEVELLING, ["plant.hydraulics.dead_zone[1]=0.3"])
     assert sc.plant.hydraulics["dead_zone"] == (default[0], 0.3, default[2])
-    broadcast = scenario.load(EXCAVATOR, ["plant.hydraulics.dead_zone=0.1"])
+    broadcast = scenario.load(LEVELLING, ["plant.hydraulics.dead_zone=0.1"])
     assert hydraulic_params(broadcast.plant, "f").dead_zone == (0.1, 0.1, 0.1)
-    grid = plan(scenario.load(EXCAVATOR), parse_grid(["plant.hydraulics.dead_zone[0]=0.1,0.3"]),
+    grid = plan(scenario.load(LEVELLING), parse_grid(["plant.hydraulics.dead_zone[0]=0.1,0.3"]),
                 "f")
     assert [t.scenario.plant.hydraulics["dead_zone"][0] for t in grid] == [0.1, 0.3]
-    drawn = plan(scenario.load(EXCAVATOR), {}, "f", samples=2,
+    drawn = plan(scenario.load(LEVELLING), {}, "f", samples=2,
                  uncertain=parse_uncertain(["plant.hydraulics.dead_zone[2]=uniform:0.2:0.3"]))
     assert all(0.2 <= t.scenario.plant.hydraulics["dead_zone"][2] <= 0.3 for t in drawn)
 
@@ -126,7 +167,7 @@ def test_list_elements_are_addressed_one_by_one_from_the_type_default() -> None:
 ])
 def test_element_errors_name_the_override(override: str, message: str,
                                           capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["check", str(EXCAVATOR), "--set", override]) == 2
+    assert main(["check", str(LEVELLING), "--set", override]) == 2
     assert capsys.readouterr().err == f"dtdc-twin: error: --set {override}: {message}\n"
 
 
@@ -139,7 +180,7 @@ def test_an_unknown_key_names_the_override(capsys: pytest.CaptureFixture[str]) -
 def test_identify_writes_under_runs_unless_told(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.chdir(tmp_path)
-    assert main(["identify", str(EXCAVATOR), "--points", "5", "--settle", "0.1",
+    assert main(["identify", str(LEVELLING), "--points", "5", "--settle", "0.1",
                  "--window", "0.04"]) == 0
     written = tmp_path / "runs" / "levelling_dt_tdc_0kg_characteristic.csv"
     assert f"valve characteristic: {written.relative_to(tmp_path)}" in capsys.readouterr().out

@@ -3,7 +3,6 @@ truth model, under the joystick layer and per-cylinder DT-TDC (paper §5, Figs. 
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
@@ -29,7 +28,7 @@ from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
 from dtdc_twin.machines.excavator.joystick import JoystickLayer
 from dtdc_twin.machines.excavator.kinematics import ExcavatorGeometry
 from dtdc_twin.machines.excavator.plant import ExcavatorPlant
-from dtdc_twin.machines.spec import MachineSpec, View
+from dtdc_twin.machines.spec import ChannelUnits, MachineSpec, View
 from dtdc_twin.plugin_config import PluginControllerConfig
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.simulation import Parts
@@ -55,29 +54,10 @@ def build_plant(configs: Sequence[ExcavatorPlantConfig], period: float, tau: flo
 
 
 def hydraulic_params(config: ExcavatorPlantConfig, source: str) -> HydraulicParams:
-    """The hydraulic truth parameters of a plant section (its overrides of the defaults).
-    A per-valve parameter (``dead_zone``) takes three values, boom, stick and bucket, or
-    one for all three."""
-    defaults = HydraulicParams()
-    known = {f.name for f in dataclasses.fields(HydraulicParams)}
-    values: dict[str, float | tuple[float, ...]] = {}
-    for key, value in config.hydraulics.items():
-        where = f"plant.hydraulics.{key}"
-        if key not in known:
-            raise ScenarioError(source, where, "unknown key in plant.hydraulics (allowed: "
-                                f"{', '.join(sorted(known))})")
-        default = getattr(defaults, key)
-        if isinstance(default, tuple):
-            n = len(default)
-            value = (value,) * n if isinstance(value, float) else value
-            if len(value) != n:
-                raise ScenarioError(source, where, f"needs {n} values (one per valve: boom, "
-                                    f"stick, bucket) or one for all, got {len(value)}")
-        elif not isinstance(value, float):
-            raise ScenarioError(source, where, f"must be one number, got {len(value)}")
-        values[key] = value
+    """The hydraulic truth parameters of a plant section (its overrides of the defaults,
+    validated in SI by `ExcavatorPlantConfig`)."""
     try:
-        return HydraulicParams(**values)  # type: ignore[arg-type]
+        return HydraulicParams(**config.hydraulics)  # type: ignore[arg-type]
     except (ModelError, TypeError) as exc:
         raise ScenarioError(source, "plant.hydraulics", str(exc).removeprefix(
             "hydraulics: ")) from None
@@ -131,21 +111,45 @@ def _controller(scenario: ExcavatorScenario, config: CylinderTDCConfig | ValvePI
     return JoystickCascade(joystick, loop, scenario.period)
 
 
+UNITS = ChannelUnits(
+    inputs={"u_boom": "1", "u_stick": "1", "u_bucket": "1"},  # normalised PWM
+    sensors={"s_boom": "m", "s_stick": "m", "s_bucket": "m"},
+    tracked={"vx": "m/s", "vz": "m/s", "omega": "rad/s"},
+    truth={"disturbance": ("N", "N"), "cylinder_velocity": ("m/s",) * 3, "spool": ("1",) * 3,
+           "flow": ("L/min",) * 3, "pressure": ("bar",) * 4, "force": ("N",) * 3,
+           "tip": ("m", "m", "rad"), "constraint": ("m",)},
+    diagnostics={"setpoint": ("m/s",) * 3, "velocity": ("m/s",) * 3,
+                 "joystick_status": ("1",), "delta_hat": ("m/s²",) * 3, "w": ("m/s",) * 3})
+
 VIEWS = (
-    View("Bucket velocity vs joystick", ("tracked", "desired", "input")),
-    View("Cylinder velocity: set point, measured, true",
-         ("controller/setpoint", "controller/velocity", "truth/cylinder_velocity")),
-    View("PWM command and spool", ("control", "truth/spool")),
-    View("Tip path vs commanded", ("path/tip", "path/commanded")),
-    View("Path error", ("path/error",)),
-    View("Flows [L/min]", ("truth/flow",)),
-    View("Pressures [bar]", ("truth/pressure",)),
-    View("External force and δ̂", ("truth/disturbance", "controller/delta_hat")),
+    View("Bucket tip velocity vs joystick", ("tracked", "desired", "input"), "m/s"),
+    View("Bucket angular rate vs joystick", ("tracked", "desired", "input"), "rad/s"),
+    View("Cylinder velocity: set point, measured, true, Γ(u) asked",
+         ("controller/setpoint", "controller/velocity", "truth/cylinder_velocity",
+          "controller/w"), "m/s"),
+    View("PWM command and spool", ("control", "truth/spool"), "1"),
+    View("Tip path vs commanded", ("path/tip", "path/commanded"), "m"),
+    View("Path error", ("path/error",), "m", "mm"),
+    View("Bucket angle drift", ("path/error",), "rad"),
+    View("Flows into the cylinders", ("truth/flow",), "L/min"),
+    View("Supply and load pressures", ("truth/pressure",), "bar"),
+    View("External force at the tip", ("truth/disturbance",), "N"),
+    View("δ̂: the cylinder acceleration Γ missed", ("controller/delta_hat",), "m/s²"),
+    View("Tracking error, tip velocity", ("error",), "m/s", figure=False),
+    View("Tracking error, angular rate", ("error",), "rad/s", figure=False),
+    View("Cylinder strokes", ("measured",), "m", figure=False),
+    View("Cylinder forces", ("truth/force",), "N", figure=False),
+    View("Bucket tip position", ("truth/tip",), "m", figure=False),
+    View("Bucket angle", ("truth/tip",), "rad", figure=False),
+    View("Loop-closure violation", ("truth/constraint",), "m", figure=False),
+    View("Joystick layer status (1 damped, 2 scaled, 4 stroke end)",
+         ("controller/joystick_status",), "1", figure=False),
 )
 
-SPEC = MachineSpec(kind="excavator", scenario=ExcavatorScenario, build=build,
+SPEC = MachineSpec(kind="excavator", scenario=ExcavatorScenario, build=build, units=UNITS,
+                   error_scales={"vx": 0.005, "vz": 0.005, "omega": 0.05},
+                   error_norms={"tip_speed": ("vx", "vz")},
+                   headline=("rms_error_tip_speed", "peak_error_tip_speed",
+                             "rms_error_omega", "peak_error_omega", "peak_levelling_error"),
                    batch_keys=("plant.payload_mass", "plant.q0", "plant.hydraulics"),
-                   views=VIEWS, metric_units=METRIC_UNITS, analyse=excavator_analysis,
-                   units={"u_boom": "1", "u_stick": "1", "u_bucket": "1", "s_boom": "m",
-                          "s_stick": "m", "s_bucket": "m", "vx": "m/s", "vz": "m/s",
-                          "omega": "rad/s"})
+                   views=VIEWS, metric_units=METRIC_UNITS, analyse=excavator_analysis)

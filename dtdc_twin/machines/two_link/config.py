@@ -9,23 +9,30 @@ from pydantic import Field, model_validator
 from dtdc_twin.config import (
     DiscreteTDCConfig,
     Flag,
-    FloatOrList,
     KeyedError,
-    NonNegativeFloat,
-    Real,
+    Kilograms,
+    NonNegativeSeconds,
+    Radians,
     ScenarioBase,
     SecondOrderReferenceConfig,
     Strict,
+    Unit,
 )
 from dtdc_twin.plugin_config import ControllerKinds, PluginControllerConfig
 
-PayloadMass = Annotated[Real, Field(ge=0.0, le=5000.0)]
+PayloadMass = Annotated[Kilograms, Field(ge=0.0, le=5000.0)]
+
+_Kp = Annotated[float, Unit("N·m/rad")]
+_Ki = Annotated[float, Unit("N·m/(rad·s)")]
+_Kd = Annotated[float, Unit("N·m·s/rad")]
+_PerSecondSquared = Annotated[float, Unit("1/s²")]
+_PerSecond = Annotated[float, Unit("1/s")]
 
 
 class PayloadChange(Strict):
     """At `time` [s] the payload becomes `mass` [kg] (picked up or dropped)."""
 
-    time: NonNegativeFloat
+    time: NonNegativeSeconds
     mass: PayloadMass
 
 
@@ -36,7 +43,7 @@ class TwoLinkPlantConfig(Strict):
     kind: Literal["two_link_arm"]
     payload_mass: PayloadMass = 0.0
     payload_changes: tuple[PayloadChange, ...] = ()
-    q0: tuple[Real, Real] | None = None
+    q0: tuple[Radians, Radians] | None = None
 
 
 class PIDConfig(Strict):
@@ -45,9 +52,9 @@ class PIDConfig(Strict):
     kp [N·m/rad], ki [N·m/(rad·s)], kd [N·m·s/rad], scalar or per joint."""
 
     kind: Literal["pid"]
-    kp: FloatOrList
-    ki: FloatOrList = 0.0
-    kd: FloatOrList = 0.0
+    kp: _Kp | tuple[_Kp, ...]
+    ki: _Ki | tuple[_Ki, ...] = 0.0
+    kd: _Kd | tuple[_Kd, ...] = 0.0
     gravity_feedforward: Flag = True
 
 
@@ -55,8 +62,8 @@ class ComputedTorqueConfig(Strict):
     """Computed torque with the point-mass model, no δ estimate. kp [1/s²], kd [1/s]."""
 
     kind: Literal["computed_torque"]
-    kp: FloatOrList
-    kd: FloatOrList
+    kp: _PerSecondSquared | tuple[_PerSecondSquared, ...]
+    kd: _PerSecond | tuple[_PerSecond, ...]
 
 
 TwoLinkController = Annotated[
