@@ -319,7 +319,7 @@ def test_json_output_is_strict(capsys: pytest.CaptureFixture[str]) -> None:
     captured = capsys.readouterr()
     summary = json.loads(captured.out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
     assert summary["status"].startswith(("diverged at t = ", "failed at t = "))
-    assert summary["rms_error"] is None and summary["control_rms"] is None  # overflowed
+    assert summary["rms_error_x"] is None and summary["control_rms_u"] is None  # overflowed
     assert captured.err == ""
 
 
@@ -340,8 +340,13 @@ def test_stale_temporaries_are_removed_on_the_next_write(
 
 # Questionable acceptances, decided strict
 @pytest.mark.parametrize(("override", "message"), [
-    ("duration=true", "duration: must be a valid number, got True"),
-    ("period='0.02'", "period: must be a valid number, got '0.02'"),
+    ("duration=true", "duration: must be a time as a number in s or with a unit (e.g. '20 ms'), "
+     "got True"),
+    ("period='0.02'", "period: '0.02' is a string without a unit: expected a time as a number "
+     "in s or with a unit (e.g. '20 ms'), a number without quotes"),
+    ("plant.x0=true", "plant.x0: must be a dimensionless number as a number in 1 or with a "
+     "unit (e.g. '20 %'), got True"),
+    ("controller.gain=[[true]]", "controller.gain: must be a valid number, got [[True]]"),
     ("seed=1.0", "seed: must be a valid integer, got 1.0"),
     ("metrics.transient=8", "metrics.transient: must end before the run does (duration 8 s), "
      "got 8 s"),

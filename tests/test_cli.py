@@ -206,8 +206,7 @@ def test_every_positional_has_help_and_defaults_are_shown(
     positional = text.partition("positional arguments:")[2].partition("options:")[0]
     assert command == "report" or ("scenario" in positional and (
         "YAML" in positional or "excavator scenario" in positional))
-    defaults = {"sweep": ["--seed SEED seed of the samples' generator (default: 0)",
-                          "(default: peak_error_after)"],
+    defaults = {"sweep": ["--seed SEED seed of the samples' generator (default: 0)"],
                 "identify": ["(default: 41)", "(default: 0.3)", "(default: runs/<name>_"],
                 "report": ["(default: docs/figures)"], "run": ["(default: runs/<name>.rrd)"]}
     for expected in defaults.get(command, []):

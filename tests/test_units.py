@@ -30,7 +30,7 @@ LEVELLING = EXCAVATOR / "levelling_dt_tdc_0kg.yaml"
 HOLD = EXCAVATOR / "hold_payload.yaml"
 #: A short run of each machine.
 RUNS = {"first_order": (FIRST_ORDER / "fig2_dt_tdc_T004.yaml", ["duration=3"]),
-        "two_link_arm": (TWO_LINK / "fig5_dt_tdc_300kg.yaml", ["duration=2"]),
+        "two_link_arm": (TWO_LINK / "fig5_dt_tdc_300kg.yaml", ["duration=2", "metrics.transient=1"]),
         "excavator": (LEVELLING, ["duration=2"])}
 
 
@@ -221,7 +221,7 @@ def test_bounds_are_judged_channel_by_channel_in_each_channels_unit() -> None:
     stopped = simulate(scenario.load(LEVELLING, [bound]))
     assert stopped.status == "diverged"
     assert stopped.reason == ("the tracking error of omega left the bound "
-                              "metrics.max_abs_error = 0.001 rad/s or is not finite")
+                              "metrics.max_abs_error = 0.001 rad/s after the transient")
 
 
 @pytest.mark.parametrize(("override", "message"), [
