@@ -30,7 +30,8 @@ LEVELLING = EXCAVATOR / "levelling_dt_tdc_0kg.yaml"
 HOLD = EXCAVATOR / "hold_payload.yaml"
 #: A short run of each machine.
 RUNS = {"first_order": (FIRST_ORDER / "fig2_dt_tdc_T004.yaml", ["duration=3"]),
-        "two_link_arm": (TWO_LINK / "fig5_dt_tdc_300kg.yaml", ["duration=2", "metrics.transient=1"]),
+        "two_link_arm": (TWO_LINK / "fig5_dt_tdc_300kg.yaml",
+                         ["duration=2", "metrics.transient=1"]),
         "excavator": (LEVELLING, ["duration=2"])}
 
 
