@@ -96,7 +96,8 @@ def test_plain_numbers_are_si_even_without_a_dot() -> None:
     ("plant.hydraulics.viscosity=32 cSt", "--set plant.hydraulics.viscosity=32 cSt: "
      "plant.hydraulics.viscosity: unknown key in plant.hydraulics (allowed: bore, bypass_area, "
      "bypass_exponent, dead_zone, discharge_coefficient, metering_area, oil_density, "
-     "pump_flow, relief_pressure, rod, servo_rate_limit, servo_time_constant)"),
+     "pump_flow, relief_pressure, rod, servo_rate_limit, servo_time_constant, tank_pressure, "
+     "vapour_pressure)"),
     ("plant.payload_mass=0.2 furlongs", "--set plant.payload_mass=0.2 furlongs: "
      "plant.payload_mass: '0.2 furlongs' is in fur: expected a mass as a number in kg or with "
      "a unit (e.g. '200 g')"),
@@ -262,7 +263,7 @@ def test_rerun_views_name_their_unit_and_hide_the_channels_of_other_units(
         sc.name, scenario.dump(sc), views=spec_of(sc).views), path)
     names = {name for kind, name, _ in recording.blueprint_views(path) if kind == "TimeSeries"}
     assert {"Bucket tip velocity vs joystick [m/s]", "Bucket angular rate vs joystick [rad/s]",
-            "Path error [m]", "Supply and load pressures [bar]"} <= names
+            "Path error [m]", "Pressures: supply and chambers, absolute [Pa]"} <= names
     import rerun as rr
 
     masks = set()
