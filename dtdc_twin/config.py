@@ -16,6 +16,9 @@ the channel's SI unit (`MachineSpec.units`).
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
 from types import UnionType
 from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
@@ -31,7 +34,9 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+from pydantic import Strict as _StrictType
 
+from dtdc_twin.inputs import quote
 from dtdc_twin.signals import Signal
 from dtdc_twin.units import (
     CubicMetresPerSecond,
@@ -61,13 +66,25 @@ __all__ = [  # the types of every dimension, used by every section
     "PositiveMetres", "PositiveSeconds", "Radians", "RadiansPerSecond", "Seconds",
     "SquareMetres", "Unit"]
 
-PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-FloatOrList = float | tuple[float, ...]
+#: A number where a scenario takes one: an int or a float, never a bool (`true` is not 1)
+#: nor a string (`'0.02'` is not 0.02).
+Real = Annotated[float, _StrictType()]
+#: A whole number (not 1.0, not `true`, not `'3'`).
+Integer = Annotated[int, _StrictType()]
+#: true or false (not 1, not `'yes'`).
+Flag = Annotated[bool, _StrictType()]
+PositiveFloat = Annotated[Real, Field(gt=0.0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[Real, Field(ge=0.0, allow_inf_nan=False)]
+FloatOrList = Real | tuple[Real, ...]
 SecondsOrList = Seconds | tuple[Seconds, ...]
 
 #: Most control samples a run may have (its buffers are held in memory).
 MAX_SAMPLES = 10_000_000
+#: Finest sensor quantization step (sensor units): a finer one makes y/q overflow.
+MIN_QUANTIZATION = 1e-12
+#: A scenario name names files (``runs/<name>.rrd``): letters, digits, ``_ - . +``, not a
+#: leading dot, at most 100 characters.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_+-][A-Za-z0-9_.+-]{0,99}")
 
 
 class Strict(BaseModel):
@@ -76,12 +93,25 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
-class KeyedError(ValueError):
-    """A cross-field error raised inside validation, with the key path it is about."""
+@dataclass(frozen=True)
+class EntryDefaults:
+    """Metadata of a mapping field whose entries override the fields of a dataclass: the
+    default of entry `key` is that field's default (``key[i]`` overrides start from it)."""
 
-    def __init__(self, key: str, message: str) -> None:
+    factory: Callable[[], Any]
+
+    def default(self, key: str) -> Any:
+        return getattr(self.factory(), key, None)
+
+
+class KeyedError(ValueError):
+    """A cross-field error raised inside validation, with the key path it is about and the
+    other keys it depends on (an override of any of them is named as its source)."""
+
+    def __init__(self, key: str, message: str, related: tuple[str, ...] = ()) -> None:
         super().__init__(message)
         self.key = key
+        self.related = related
 
 
 def all_positive(v: FloatOrList) -> FloatOrList:
@@ -107,9 +137,17 @@ class ErrorFeedback(Strict):
       pole of the channel at z = e^(−ωT).
     """
 
-    gain: float | tuple[tuple[float, ...], ...] = 0.0
-    error_poles: tuple[float, ...] | tuple[tuple[float, ...], ...] | None = None
-    error_bandwidth: FloatOrList | None = None
+    gain: Real | tuple[tuple[Real, ...], ...] = 0.0
+    error_poles: tuple[Real, ...] | tuple[tuple[Real, ...], ...] | None = None
+    error_bandwidth: RadiansPerSecond | tuple[RadiansPerSecond, ...] | None = None
+
+    @field_validator("gain")
+    @classmethod
+    def _square(cls, v: float | tuple[tuple[float, ...], ...]) -> Any:
+        if isinstance(v, tuple) and any(len(row) != len(v) for row in v):
+            raise ValueError(f"must be a scalar or a square matrix (n rows of n numbers), got "
+                             f"rows of {', '.join(str(len(row)) for row in v)} numbers")
+        return v
 
     @field_validator("error_bandwidth")
     @classmethod
@@ -184,6 +222,14 @@ class SensorConfig(Strict):
     noise_std: NonNegativeFloat = 0.0
     quantization: NonNegativeFloat = 0.0
 
+    @field_validator("quantization")
+    @classmethod
+    def _resolvable(cls, v: float) -> float:
+        if 0.0 < v < MIN_QUANTIZATION:
+            raise ValueError(f"must be 0 (none) or at least {MIN_QUANTIZATION:g} sensor "
+                             f"units, got {v:g}")
+        return v
+
 
 #: A bound on the tracking error: one number, the same in each tracked channel's SI unit, or
 #: one per channel (channel → a number in its unit, or a string with a unit: ``"5 mm/s"``).
@@ -193,12 +239,15 @@ ErrorBound = PositiveFloat | dict[str, float | str]
 class MetricsConfig(Strict):
     """How a run is judged, channel by channel of the tracked quantities.
 
-    transient: the errors "after the transient" are taken for t ≥ transient [s].
+    transient: the errors "after the transient" are taken for t ≥ transient [s]; it must
+      end before the run does.
     tolerance: the run has `converged` if every channel's |e| ≤ its tolerance over the
       final window.
-    final_window: length [s] of the final window.
-    max_abs_error: the run `diverged` once any channel's |e| exceeds its bound (or the state
-      is not finite).
+    final_window: length [s] of the final window, at least one period.
+    max_abs_error: after the transient, the run has `diverged` once any channel's |e|
+      exceeds its bound (a transient may overshoot it: a sampled loop's first overshoot is
+      no divergence); at any time, a run whose measurement or error is not finite has
+      diverged.
 
     `tolerance` and `max_abs_error` are `ErrorBound`s: a plain number is in each channel's
     own unit (0.01 is 0.01 m/s for the excavator's V_x and 0.01 rad/s for its Ω); a mapping
@@ -216,8 +265,8 @@ class UniformUncertainty(Strict):
 
     key: str = Field(min_length=1)
     kind: Literal["uniform"]
-    low: float
-    high: float
+    low: Real
+    high: Real
 
     @model_validator(mode="after")
     def _ordered(self) -> UniformUncertainty:
@@ -234,7 +283,7 @@ class NormalUncertainty(Strict):
 
     key: str = Field(min_length=1)
     kind: Literal["normal"]
-    mean: float
+    mean: Real
     std: NonNegativeFloat
 
     def draw(self, rng: np.random.Generator) -> float:
@@ -251,7 +300,7 @@ class HoldStart(Strict):
     scenario's inputs start at t = 0. The hold is not logged; the desired trajectory starts
     where the machine stood when the hold began."""
 
-    hold: PositiveFloat
+    hold: PositiveSeconds
 
 
 def _start_kind(value: Any) -> str:
@@ -280,7 +329,7 @@ class ScenarioBase(Strict):
     machine section (the excavator's ``joystick``) with their machine's types.
     """
 
-    name: str = Field(min_length=1)
+    name: str
     description: str = ""
     plant: Any
     controller: Any
@@ -291,28 +340,51 @@ class ScenarioBase(Strict):
     sensors: SensorConfig = SensorConfig()
     metrics: MetricsConfig = MetricsConfig()
     uncertainty: tuple[Uncertainty, ...] = ()
-    seed: int = Field(0, ge=0)
+    seed: Integer = Field(0, ge=0)
     start: Start = "released"
     _overrides: dict[str, str] = PrivateAttr(default_factory=dict)  # key → "key=value"
 
+    @field_validator("name")
+    @classmethod
+    def _file_name(cls, v: str) -> str:
+        if NAME_PATTERN.fullmatch(v) is None:
+            raise ValueError("must be a file name, it names runs/<name>.rrd (allowed: 1 to 100 "
+                             "letters, digits, _ - . +, not starting with a dot), got "
+                             f"{quote(v)}")
+        return v
+
     @model_validator(mode="after")
     def _times(self) -> ScenarioBase:
-        if self.duration < self.period:
-            raise KeyedError("duration", f"must be at least one period ({self.period} s)")
-        if self.metrics.final_window > self.duration:
+        period, duration, metrics = self.period, self.duration, self.metrics
+        if duration < period:
+            raise KeyedError("duration", f"must be at least one period ({period:g} s)",
+                             ("period",))
+        ratio = duration / period
+        if ratio > MAX_SAMPLES:
+            raise KeyedError("duration", f"gives {ratio:.3g} samples of period {period:g} s "
+                             f"(allowed: at most {MAX_SAMPLES:,})", ("period",))
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise KeyedError("duration", f"must be a whole number of periods ({period:g} s), "
+                             f"got {ratio:.6g} periods: e.g. {math.floor(ratio) * period:g} "
+                             f"or {math.ceil(ratio) * period:g} s", ("period",))
+        if metrics.transient >= duration:
+            raise KeyedError("metrics.transient", f"must end before the run does (duration "
+                             f"{duration:g} s), got {metrics.transient:g} s", ("duration",))
+        if metrics.final_window > duration:
             raise KeyedError("metrics.final_window",
-                             f"must not exceed duration ({self.duration} s)")
-        if self.duration / self.period > MAX_SAMPLES:
-            raise KeyedError("duration", f"gives {self.duration / self.period:.3g} samples "
-                             f"of period {self.period} s (allowed: at most {MAX_SAMPLES:,})")
+                             f"must not exceed duration ({duration} s)", ("duration",))
+        if metrics.final_window < period * (1 - 1e-9):
+            raise KeyedError("metrics.final_window", f"must hold at least one sample: at "
+                             f"least period ({period:g} s), got {metrics.final_window:g} s",
+                             ("period",))
         if isinstance(self.start, HoldStart):
-            periods = self.start.hold / self.period
+            periods = self.start.hold / period
             if abs(periods - round(periods)) > 1e-9 * max(periods, 1.0):
                 raise KeyedError("start.hold", f"{self.start.hold} s is not a whole number "
-                                 f"of periods ({self.period} s)")
+                                 f"of periods ({period:g} s)", ("period",))
             if periods > MAX_SAMPLES:
                 raise KeyedError("start.hold", f"gives {periods:.3g} samples (allowed: at "
-                                 f"most {MAX_SAMPLES:,})")
+                                 f"most {MAX_SAMPLES:,})", ("period",))
         return self
 
     @property
@@ -377,6 +449,7 @@ def _unit_of_annotation(annotation: Any) -> str | None:
 
 
 def origin(overridden: dict[str, str], key: str, source: str) -> str:
-    """``--set ITEM`` if `key` lies under an overridden key, else `source`."""
-    return next((f"--set {o}" for k, o in overridden.items()
-                 if key == k or key.startswith(k + ".")), source)
+    """``--set ITEM`` if `key` lies under an overridden key or an overridden key lies under
+    `key` (an error about a section that an override reached into), else `source`."""
+    return next((f"--set {o}" for k, o in reversed(overridden.items())
+                 if key == k or key.startswith(k + ".") or k.startswith(key + ".")), source)

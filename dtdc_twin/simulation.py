@@ -43,10 +43,12 @@ class Parts:
 @dataclass(frozen=True)
 class Judge:
     """How runs end and are judged, channel by channel of the tracked quantities:
-    ``diverged`` once any channel's |e| > its `max_abs_error` (or e is not finite),
-    ``failed`` once the controller raises or returns a control of the wrong shape or not
-    finite, ``converged`` if every channel's |e| ≤ its `tolerance` over the last
-    `final_window` [s].
+    ``diverged`` once any channel's |e| > its `max_abs_error` at t ≥ `transient` [s], or as
+    soon as the measurement or e is not finite; ``failed`` once the controller raises or
+    returns a control of the wrong shape or not finite; ``converged`` if every channel's
+    |e| ≤ its `tolerance` over the last `final_window` [s]. The bound waits for the
+    transient: a sampled loop's first overshoot (the naive TDC's at T ≥ 0.4 s reaches the
+    size of the step) is not a divergence, an error that keeps growing is.
 
     `max_abs_error` and `tolerance` are in each channel's unit: (m,) arrays, or one number
     for every channel."""
@@ -54,6 +56,7 @@ class Judge:
     max_abs_error: Vector | float
     tolerance: Vector | float
     final_window: float
+    transient: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -125,7 +128,8 @@ class Stepper:
     """Steps a simulation's plant and sensors sample by sample and logs every sample.
 
     At each t_k: `observe` samples the sensors and the truth, records them, and stops a
-    simulation as ``diverged`` when its tracking error is beyond the bound or not finite;
+    simulation as ``diverged`` when its measurement or tracking error is not finite, or its
+    error is beyond the bound after the transient (`Judge`);
     `record` logs u(k) (and the controller's diagnostics) and stops a simulation whose u is
     not finite as ``failed``; `advance` holds u(k) over one period on the simulations still
     running. A stopped simulation keeps its data and is not advanced any more; the others
@@ -236,9 +240,12 @@ class Stepper:
                     self._pose_log = np.full((sim.n, self._size, *poses.shape[1:]), np.nan)
                 self._pose_log[:, k] = poses
         self.error = tracked - self.desired[:, k]
-        inside = np.abs(self.error) <= sim.judge.max_abs_error
-        for i in np.flatnonzero(self.active & ~np.all(inside, axis=1)):
-            self._stop(np.arange(sim.n) == i, self._beyond(int(np.argmin(inside[i]))))
+        finite = np.all(np.isfinite(self.error), axis=1) & np.all(np.isfinite(y), axis=1)
+        self._stop(self.active & ~finite, "the measurement or the tracking error is not finite")
+        if k * sim.period >= sim.judge.transient - 1e-12:
+            inside = np.abs(self.error) <= sim.judge.max_abs_error
+            for i in np.flatnonzero(self.active & ~np.all(inside, axis=1)):
+                self._stop(np.arange(sim.n) == i, self._beyond(int(np.argmin(inside[i]))))
         return y
 
     def _beyond(self, channel: int) -> str:
@@ -250,7 +257,7 @@ class Stepper:
             if sim.units is not None and sim.units.of_series("error", len(self.error[0])) \
             else ""
         return (f"the tracking error of {name} left the bound metrics.max_abs_error = "
-                f"{bound:g}{unit} or is not finite")
+                f"{bound:g}{unit} after the transient")
 
     def record(self, u: Vector, diagnostics: Mapping[str, Vector] | None = None,
                source: str = "the agent") -> None:
@@ -358,7 +365,8 @@ def final_error(trajectory: Trajectory, final_window: float) -> Vector:
     return np.max(np.abs(e[t >= t[-1] - final_window + 1e-12]), axis=0)
 
 
-def run_batch(simulation: Simulation, poses: bool = False) -> list[Trajectory]:
+def run_batch(simulation: Simulation, poses: bool = False,
+              progress: Callable[[int], None] | None = None) -> list[Trajectory]:
     """Close the loop with the simulation's controller; one trajectory per simulation.
 
     A controller that raises, returns a control or a diagnostic of the wrong shape, or a
@@ -368,11 +376,13 @@ def run_batch(simulation: Simulation, poses: bool = False) -> list[Trajectory]:
     (`Simulation.single`), so that each run's status is its own.
 
     The controller's wall time is included in each trajectory's `wall_time` (the batch's
-    loop time divided by n). `poses`: log the body poses (for 3D recordings).
+    loop time divided by n). `poses`: log the body poses (for 3D recordings). `progress`
+    is told the sample index k about every 1 % of the run, and at its end.
     """
     controller = simulation.controller
     name = f"controller {simulation.controller_name or type(controller).__name__!r}"
     stepper = Stepper(simulation, poses)
+    every = max(1, simulation.n_samples // 100)
     start = time.perf_counter()
     y = stepper.reset()
     try:
@@ -403,6 +413,10 @@ def run_batch(simulation: Simulation, poses: bool = False) -> list[Trajectory]:
         if stepper.done:
             break
         y = stepper.advance()
+        if progress is not None and stepper.k % every == 0:
+            progress(stepper.k)
+    if progress is not None:
+        progress(simulation.n_samples)
     stepper.wall_time = time.perf_counter() - start
     trajectories = stepper.trajectories()
     if simulation.n > 1 and simulation.single is not None:
@@ -436,12 +450,14 @@ def _malformed(u: object, diagnostics: object, stepper: Stepper) -> str:
     return ""
 
 
-def run(simulation: Simulation, poses: bool = False) -> Trajectory:
-    """The trajectory of a simulation of one run (a batch of one)."""
+def run(simulation: Simulation, poses: bool = False,
+        progress: Callable[[int], None] | None = None) -> Trajectory:
+    """The trajectory of a simulation of one run (a batch of one); `progress` as
+    `run_batch`'s."""
     if simulation.n != 1:
         raise DtdcError(f"run takes a simulation of one run, got {simulation.n}: use "
                         "run_batch")
-    return run_batch(simulation, poses)[0]
+    return run_batch(simulation, poses, progress)[0]
 
 
 def _shape(value: object) -> tuple[int, ...] | None:

@@ -24,8 +24,9 @@ from dtdc_twin.assemble import assemble, batches, spec_of
 from dtdc_twin.config import NormalUncertainty, Uncertainty, UniformUncertainty, unit_of
 from dtdc_twin.distributed import map_unordered
 from dtdc_twin.errors import DtdcError, OutputError, ScenarioError
+from dtdc_twin.inputs import load_yaml, read_text
 from dtdc_twin.metrics import Summary, figure_units, summarize
-from dtdc_twin.output import atomic_path
+from dtdc_twin.output import atomic_path, outside_transaction
 from dtdc_twin.scenario import Scenario, with_overrides
 from dtdc_twin.simulation import run_batch
 from dtdc_twin.trajectory import Trajectory
@@ -34,6 +35,8 @@ Row = dict[str, Any]
 #: Wraps the iterator of finished rows, given how many runs there are to do (a progress bar).
 Progress = Callable[[Iterator[Row], int], Iterable[Row]]
 RESULTS = "results.csv"
+#: Largest results table a sweep resumes from [bytes].
+MAX_RESULTS_BYTES = 1 << 30
 #: The unit suffix of a results table's column header: ``peak_error_x [-]``.
 _UNIT = re.compile(r" \[[^\]]*\]$")
 _SPECS: dict[str, tuple[type[UniformUncertainty] | type[NormalUncertainty], tuple[str, str]]] = {
@@ -70,10 +73,7 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
         if key.strip() in grid:
             raise ScenarioError(f"--grid {item}", key.strip(), "given twice: give all its "
                                 "values in one --grid")
-        try:
-            grid[key.strip()] = [yaml.safe_load(v) for v in _split_top_level(text)]
-        except yaml.YAMLError:
-            raise ScenarioError(f"--grid {item}", key, "values are not valid YAML") from None
+        grid[key.strip()] = [load_yaml(v, f"--grid {item}") for v in _split_top_level(text)]
     return grid
 
 
@@ -285,7 +285,8 @@ def _record(task: Task, trajectory: Trajectory, summary: Summary, path: Path,
     content = recording.RecordingContent(
         f"{task.scenario.name}_{task.key}", dump(task.scenario), summary.as_dict(),
         units=summary.units, views=spec.views, model=model)
-    recording.write(trajectory, content, path)
+    with outside_transaction():  # kept with the run's row, whatever the sweep does next
+        recording.write(trajectory, content, path)
 
 
 def failed(row: Mapping[str, Any]) -> bool:
@@ -323,14 +324,15 @@ class Results:
         self.units = dict(units or {})
         self.fields, self.rows = read_rows(path) if path.exists() else ([], {})
         if self.fields:
-            write_csv(self.rows.values(), path, self.fields, self.units)
+            write_csv(self.rows.values(), path, self.fields, self.units, immediate=True)
 
     def append(self, row: Row) -> None:
         """Add a finished run's row."""
         self.rows[row["key"]] = row
         if not set(row) <= set(self.fields):
             self.fields = list(dict.fromkeys([*self.fields, *row]))
-            write_csv(self.rows.values(), self.path, self.fields, self.units)
+            write_csv(self.rows.values(), self.path, self.fields, self.units,
+                      immediate=True)
             return
         try:
             with self.path.open("a", newline="") as f:
@@ -343,29 +345,36 @@ def read_rows(path: Path) -> tuple[list[str], dict[str, Row]]:
     """The column names (without their units) and the complete rows (by key) of a results
     table; numbers come back as numbers, empty cells as absent keys."""
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        text = read_text(path, max_bytes=MAX_RESULTS_BYTES)
+    except ScenarioError as exc:
+        raise OutputError(f"{exc} (a sweep's results table; move it away to start "
+                          "afresh)") from None
     body = io.StringIO(text[: text.rfind("\n") + 1])
-    header = next(csv.reader(body), [])
-    fields = [_UNIT.sub("", h) for h in header]
-    reader = csv.DictReader(body, fieldnames=fields)
-    if fields and fields[0] != "key":
-        raise DtdcError(f"{path}: not a sweep's results table (its first column is not key)")
-    rows = {r["key"]: {k: v if k == "key" else _number(v) for k, v in r.items() if v}
-            for r in reader if None not in r and None not in r.values()}
+    try:
+        header = next(csv.reader(body), [])
+        fields = [_UNIT.sub("", h) for h in header]
+        reader = csv.DictReader(body, fieldnames=fields)
+        if fields and fields[0] != "key":
+            raise OutputError(f"{path}: not a sweep's results table (its first column is not "
+                              "key)")
+        rows = {r["key"]: {k: v if k == "key" else _number(v) for k, v in r.items() if v}
+                for r in reader if None not in r and None not in r.values()}
+    except csv.Error as exc:
+        raise OutputError(f"{path}: not a sweep's results table ({exc})") from None
     return fields, rows
 
 
 def write_csv(rows: Iterable[Mapping[str, Any]], path: Path,
               fields: Sequence[str] | None = None,
-              units: Mapping[str, str] | None = None) -> None:
+              units: Mapping[str, str] | None = None, immediate: bool = False) -> None:
     """Write `rows` as CSV (columns: `fields`, default every key of any row); the header of
-    a column with a unit in `units` is ``name [unit]``."""
+    a column with a unit in `units` is ``name [unit]``. `immediate`: in place now, not at the
+    end of the command's `output.transaction` (a sweep's results table keeps its finished
+    rows whatever happens later)."""
     rows = list(rows)
     fields = fields or list(dict.fromkeys(k for r in rows for k in r))
     units = units or {}
-    with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
+    with atomic_path(path, immediate) as tmp, tmp.open("w", newline="") as f:
         csv.writer(f).writerow([f"{k} [{units[k]}]" if units.get(k) else k for k in fields])
         csv.DictWriter(f, fieldnames=fields).writerows(rows)
 

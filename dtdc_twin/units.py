@@ -82,25 +82,24 @@ def describe(unit: str) -> str:
 
 
 def to_si(value: Any, unit: str) -> float:
-    """A number (already in `unit`; also as a string, as PyYAML reads ``1e-6``) or a string
-    with a unit, as a float in `unit`.
+    """A number (already in `unit`) or a string with a unit, as a float in `unit`.
 
     Raises:
       UnitError: the string is not a number with a unit of `unit`'s dimension (or is not
-        finite), or the value is a bool.
+        finite), or is a number without one (a quoted number: ``'0.02'``, refused as
+        everywhere in a scenario), or the value is a bool.
     """
     if isinstance(value, bool):
         raise UnitError(f"must be {describe(unit)}, got {value}")
     if not isinstance(value, str):
         return value  # numbers (and what pydantic reports itself) pass through
-    try:  # a plain number: PyYAML reads 1e-6 (no dot) as a string
-        number = float(value)
+    try:  # a quoted number: a string, not a number (the scenario YAML reads 1e-6 as a number)
+        float(value)
     except ValueError:
         pass
     else:
-        if not math.isfinite(number):
-            raise UnitError(f"{value!r} is not finite: expected {describe(unit)}")
-        return number
+        raise UnitError(f"{value!r} is a string without a unit: expected {describe(unit)}, "
+                        "a number without quotes")
     import pint
 
     try:

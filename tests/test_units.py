@@ -30,7 +30,8 @@ LEVELLING = EXCAVATOR / "levelling_dt_tdc_0kg.yaml"
 HOLD = EXCAVATOR / "hold_payload.yaml"
 #: A short run of each machine.
 RUNS = {"first_order": (FIRST_ORDER / "fig2_dt_tdc_T004.yaml", ["duration=3"]),
-        "two_link_arm": (TWO_LINK / "fig5_dt_tdc_300kg.yaml", ["duration=2"]),
+        "two_link_arm": (TWO_LINK / "fig5_dt_tdc_300kg.yaml",
+                         ["duration=2", "metrics.transient=1"]),
         "excavator": (LEVELLING, ["duration=2"])}
 
 
@@ -63,8 +64,9 @@ def test_values_written_with_units_are_converted_to_si(
     np.testing.assert_allclose(value, expected, rtol=1e-12)
 
 
-def test_plain_numbers_are_si_even_as_yaml_strings() -> None:
-    """PyYAML reads 1e6 (no dot) as a string: it is still the number in Pa."""
+def test_plain_numbers_are_si_even_without_a_dot() -> None:
+    """1e6 (no dot) is a number, as in YAML 1.2 (PyYAML's YAML 1.1 reads a string): the
+    number in Pa."""
     sc = scenario.load(LEVELLING, ["plant.hydraulics.relief_pressure=1e6"])
     assert sc.plant.hydraulics == {"relief_pressure": 1e6}
     assert isinstance(sc, ExcavatorScenario) and sc.period == 0.02  # "20 ms" in the file
@@ -85,8 +87,12 @@ def test_plain_numbers_are_si_even_as_yaml_strings() -> None:
     ("plant.hydraulics.bore=16 cm³", "--set plant.hydraulics.bore=16 cm³: "
      "plant.hydraulics.bore: '16 cm³' is in cm³: expected a length as a number in m or with a "
      "unit (e.g. '16 mm')"),
-    ("plant.hydraulics.dead_zone=0.1", "--set plant.hydraulics.dead_zone=0.1: "
-     "plant.hydraulics.dead_zone: must be 3 values (boom, stick, bucket), got 0.1"),
+    ("plant.hydraulics.dead_zone=[0.1, 0.2]", "--set plant.hydraulics.dead_zone=[0.1, 0.2]: "
+     "plant.hydraulics.dead_zone: needs 3 values (one per valve: boom, stick, bucket) or one "
+     "for all, got 2"),
+    ("period='0.02'", "--set period='0.02': period: '0.02' is a string without a unit: "
+     "expected a time as a number in s or with a unit (e.g. '20 ms'), a number without "
+     "quotes"),
     ("plant.hydraulics.viscosity=32 cSt", "--set plant.hydraulics.viscosity=32 cSt: "
      "plant.hydraulics.viscosity: unknown key in plant.hydraulics (allowed: bore, bypass_area, "
      "bypass_exponent, dead_zone, discharge_coefficient, metering_area, oil_density, "
@@ -217,7 +223,7 @@ def test_bounds_are_judged_channel_by_channel_in_each_channels_unit() -> None:
     stopped = simulate(scenario.load(LEVELLING, [bound]))
     assert stopped.status == "diverged"
     assert stopped.reason == ("the tracking error of omega left the bound "
-                              "metrics.max_abs_error = 0.001 rad/s or is not finite")
+                              "metrics.max_abs_error = 0.001 rad/s after the transient")
 
 
 @pytest.mark.parametrize(("override", "message"), [

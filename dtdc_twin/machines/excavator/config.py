@@ -8,9 +8,12 @@ from pydantic import Field, field_validator
 
 from dtdc_twin.config import (
     Dimensionless,
+    EntryDefaults,
     ErrorFeedback,
     FirstOrderReferenceConfig,
+    Flag,
     FloatOrList,
+    Integer,
     KeyedError,
     Kilograms,
     MetresPerSecond,
@@ -50,8 +53,9 @@ class ExcavatorPlantConfig(Strict):
     kind: Literal["excavator"]
     payload_mass: Annotated[Kilograms, Field(ge=0.0, le=2.0)] = 0.0
     q0: tuple[Radians, Radians, Radians] | None = None
-    hydraulics: dict[str, float | tuple[float, ...]] = Field(default_factory=dict)
-    hydraulic_substeps: Annotated[int, Field(ge=1)] = 4
+    hydraulics: Annotated[dict[str, float | tuple[float, ...]],
+                          EntryDefaults(HydraulicParams)] = Field(default_factory=dict)
+    hydraulic_substeps: Annotated[Integer, Field(ge=1, le=100)] = 4
     load_time_constant: PositiveSeconds = 0.05
     tip_force: TipForceConfig | None = None
 
@@ -73,10 +77,11 @@ def hydraulics_in_si(raw: dict[str, Any]) -> dict[str, Any]:
         if name not in HydraulicParams.UNITS:
             raise KeyedError(key, f"unknown key in plant.hydraulics (allowed: {', '.join(known)})")
         unit, default = HydraulicParams.UNITS[name], getattr(defaults, name)
-        if isinstance(default, tuple):
-            if not isinstance(value, list | tuple) or len(value) != len(default):
-                raise KeyedError(key, f"must be {len(default)} values (boom, stick, bucket), "
-                                 f"got {value!r}")
+        if isinstance(default, tuple):  # per valve; one value stands for all of them
+            value = value if isinstance(value, list | tuple) else [value] * len(default)
+            if len(value) != len(default):
+                raise KeyedError(key, f"needs {len(default)} values (one per valve: boom, "
+                                 f"stick, bucket) or one for all, got {len(value)}")
             out[name] = tuple(_plausible(key, name, v, unit) for v in value)
         else:
             out[name] = _plausible(key, name, value, unit)
@@ -119,7 +124,7 @@ class CylinderTDCConfig(ErrorFeedback):
     cylinder) and, optionally, a dead-zone `crossing` (none: the paper's law)."""
 
     kind: Literal["dt_tdc"]
-    characteristic: str | None = None
+    characteristic: Annotated[str, Field(min_length=1)] | None = None
     crossing: CrossingConfig | None = None
 
 
@@ -134,8 +139,8 @@ class ValvePIConfig(Strict):
     kind: Literal["valve_pi"]
     kp: _ValveKp | tuple[_ValveKp, ...] = 0.0
     ki: _ValveKi | tuple[_ValveKi, ...] = 0.0
-    feedforward: bool = True
-    characteristic: str | None = None
+    feedforward: Flag = True
+    characteristic: Annotated[str, Field(min_length=1)] | None = None
 
 
 class JoystickConfig(Strict):
