@@ -67,10 +67,56 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", type=Path, help="an excavator scenario: its plant and period")
     p.add_argument("--out", type=Path, required=True, help="the characteristic table (.csv)")
     p.add_argument("--png", type=Path, help="also plot it")
+    p.add_argument("--log", type=Path, nargs="+", metavar="LOG",
+                   help="identify from these logs' held commands (e.g. of `excite --design "
+                   "steps`) instead of the twin")
     p.add_argument("--points", type=int, default=41, help="commands on [-1, 1] (odd)")
     p.add_argument("--settle", type=float, default=0.3, help="settling time [s]")
     p.add_argument("--window", type=float, default=0.1, help="averaging window [s]")
     p.set_defaults(command=_identify)
+
+    p = sub.add_parser("excite", parents=[overrides],
+                       help="design an excitation experiment for the excavator, or run one "
+                       "on the twin and log it")
+    p.add_argument("scenario", type=Path, help="an excavator scenario: the twin to design on "
+                   "(or to run on, with --log)")
+    p.add_argument("--out", type=Path, help="write the designed experiment (.yaml)")
+    p.add_argument("--experiment", type=Path,
+                   help="an experiment written by --out, instead of designing one")
+    p.add_argument("--log", type=Path, help="run the experiment on the scenario's twin and "
+                   "write its log (.csv, .parquet or .rrd; one per payload: _<m>kg added)")
+    p.add_argument("--design", default="steps", help="steps (default) or prbs")
+    p.add_argument("--payloads", default=None,
+                   help="comma-separated payloads [kg] (default: the scenario's)")
+    p.add_argument("--levels", type=int, default=10, help="steps: levels per sign")
+    p.add_argument("--hold", type=float, default=0.4, help="steps: hold per level [s]")
+    p.add_argument("--duration", type=float, default=10.0, help="prbs: length [s]")
+    p.add_argument("--seed", type=int, default=0, help="prbs: seed of the draws")
+    p.add_argument("--noise", type=float, default=0.05,
+                   help="stroke sensor noise σ [mm] for judging excitation")
+    p.set_defaults(command=_excite)
+
+    p = sub.add_parser("calibrate", parents=[overrides],
+                       help="fit the twin's parameters to logs of a machine")
+    p.add_argument("scenario", type=Path, help="the base scenario (excavator or two-link)")
+    p.add_argument("logs", type=Path, nargs="+", metavar="LOG",
+                   help="logs to fit (.csv, .parquet, .rrd)")
+    p.add_argument("--fit", action="append", required=True, metavar="KEY,KEY,...",
+                   help="scenario keys to fit, e.g. plant.hydraulics.pump_flow (repeatable)")
+    p.add_argument("--holdout", type=Path, nargs="+", default=[], metavar="LOG",
+                   help="logs to validate on, not fitted")
+    p.add_argument("--out", type=Path, required=True,
+                   help="the calibrated scenario (.yaml)")
+    p.add_argument("--report", type=Path,
+                   help="the report figure (.png; default: --out with .png)")
+    p.add_argument("--noise", type=float,
+                   help="measurement noise σ for judging identifiability [mm of stroke, "
+                   "mrad of angle] (default 0.05)")
+    p.add_argument("--pressure-weight", type=float, default=1.0,
+                   help="weight of a logged supply pressure [mm per bar] (0: ignore it)")
+    p.add_argument("--max-iterations", type=int, default=40)
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(command=_calibrate)
 
     p = sub.add_parser("report", help="regenerate every reproduced paper figure and its numbers")
     p.add_argument("--out", type=Path, default=Path("docs/figures"),
@@ -187,6 +233,8 @@ def _identify(args: argparse.Namespace) -> int:
         raise ScenarioError(source, "plant.kind", f"identify needs an excavator scenario "
                             f"(allowed: excavator), got {sc.plant.kind}")
     config = sc.plant
+    if args.log:
+        return _identify_from_logs(args, sc, source)
     if args.points < 3 or args.points % 2 == 0:
         raise ScenarioError("--points", "", f"must be odd and >= 3, got {args.points}")
     for name in ("settle", "window"):
@@ -199,16 +247,183 @@ def _identify(args: argparse.Namespace) -> int:
         lambda n: build_plant([config] * n, sc.period, sc.sensors.lowpass_time_constant,
                               [source] * n),
         sc.period, args.points, args.settle, args.window)
+    _save_characteristic(characteristic, args, f"identified on {sc.name}")
+    return 0
+
+
+def _identify_from_logs(args: argparse.Namespace, sc: Any, source: str) -> int:
+    from dtdc_twin.calibration import logs
+    from dtdc_twin.calibration.replay import machine_for
+    from dtdc_twin.machines.excavator.identification import identify_from_logs
+
+    for name in ("settle", "window"):
+        if not getattr(args, name) > 0:
+            raise OutputError(f"--{name}: must be > 0 s, got {getattr(args, name)}")
+    check_writable(args.out, ".csv", "--out")
+    if args.png is not None:
+        check_writable(args.png, ".png", "--png")
+    machine = machine_for(sc, source)
+    read = logs.read_all(args.log, machine.schema(sc))
+    characteristic = identify_from_logs(read, args.settle, args.window)
+    names = ", ".join(Path(p).name for p in args.log)
+    _save_characteristic(characteristic, args, f"identified from {names}")
+    return 0
+
+
+def _save_characteristic(characteristic: Any, args: argparse.Namespace, title: str) -> None:
     characteristic.save(args.out)
     if args.png is not None:
         from dtdc_twin.plots import plot_characteristic
-        plot_characteristic(characteristic, args.png, title=f"identified on {sc.name}")
+        plot_characteristic(characteristic, args.png, title=title)
     zones = characteristic.dead_zone()
     print(f"valve characteristic: {args.out}")
     for i, name in enumerate(("boom", "stick", "bucket")):
         print(f"  {name:<6} dead zone u in [{zones[i, 0]:+.2f}, {zones[i, 1]:+.2f}], "
               f"v from {characteristic.v_min[i] * 1e3:+.1f} to "
               f"{characteristic.v_max[i] * 1e3:+.1f} mm/s")
+
+
+def _excite(args: argparse.Namespace) -> int:
+    from dtdc_twin import scenario
+    from dtdc_twin.calibration import excitation
+    from dtdc_twin.errors import ScenarioError
+    from dtdc_twin.machines.excavator.config import ExcavatorScenario
+
+    source = str(args.scenario)
+    sc = scenario.load(args.scenario, args.overrides)
+    if not isinstance(sc, ExcavatorScenario):
+        raise ScenarioError(source, "plant.kind", f"excite designs valve experiments for the "
+                            f"excavator (allowed: excavator), got {sc.plant.kind}; log a "
+                            "closed-loop run of the arm instead (README, Calibration)")
+    if args.out is None and args.log is None:
+        raise OutputError("excite: nothing to write: give --out EXPERIMENT.yaml and/or "
+                          "--log LOG")
+    if args.experiment is not None and args.out is not None:
+        raise OutputError("--out: an experiment given with --experiment is not redesigned")
+    if args.out is not None:
+        check_writable(args.out, ".yaml", "--out")
+    if args.experiment is not None:
+        experiment = excitation.Experiment.load(args.experiment)
+    else:
+        payloads = _payloads(args.payloads, sc.plant.payload_mass)
+        for name, low in (("levels", 1), ("hold", 0.0), ("duration", 0.0), ("noise", 0.0)):
+            if not getattr(args, name) > low:
+                raise OutputError(f"--{name}: must be > {low}, got {getattr(args, name)}")
+        experiment = excitation.design(sc, source, args.design, payloads, args.levels,
+                                       args.hold, args.duration, args.seed, args.noise)
+    log_paths = []
+    if args.log is not None:
+        log_paths = _log_paths(args.log, [r.payload for r in experiment.runs])
+    if args.out is not None:
+        experiment.save(args.out, source)
+        print(f"experiment: {args.out}")
+    print(_excitation_table(experiment))
+    for run, path in zip(experiment.runs, log_paths, strict=False):
+        _write_twin_log(sc, source, experiment, run, path)
+        print(f"log of the twin ({run.payload:g} kg): {path}")
+    return 0
+
+
+def _payloads(text: str | None, default: float) -> list[float]:
+    if text is None:
+        return [default]
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        values = []
+    if not values or any(not 0.0 <= v <= 2.0 for v in values):
+        raise OutputError(f"--payloads {text}: expected comma-separated masses in [0, 2] kg")
+    return values
+
+
+def _log_paths(path: Path, payloads: Sequence[float]) -> list[Path]:
+    from dtdc_twin.calibration.logs import FORMATS
+
+    suffix = path.suffix.lower()
+    if suffix not in FORMATS:
+        raise OutputError(f"--log {path}: must end in {', '.join(FORMATS)}")
+    paths = [path] if len(payloads) == 1 else [
+        path.with_name(f"{path.stem}_{m:g}kg{path.suffix}") for m in payloads]
+    for p in paths:
+        check_writable(p, path.suffix, "--log")
+    return paths
+
+
+def _excitation_table(experiment: Any) -> str:
+    runs = ", ".join(f"{r.payload:g} kg: {r.duration:.2f} s" for r in experiment.runs)
+    lines = [f"{experiment.design} experiment, T = {experiment.period:g} s; runs: {runs}",
+             "RMS stroke change for +1 % of each parameter, on the twin (first run):"]
+    width = max(len(k) for k in experiment.sensitivity)
+    for key, value in experiment.sensitivity.items():
+        mark = "not excited" if key in experiment.not_excited else "excited"
+        lines.append(f"  {key:<{width}}  {value:10.3g} mm  {mark}")
+    lines += [f"  {key}: {why}" for key, why in experiment.not_excited.items()]
+    return "\n".join(lines)
+
+
+def _write_twin_log(sc: Any, source: str, experiment: Any, run: Any, path: Path) -> None:
+    from dtdc_twin import recording, scenario
+    from dtdc_twin.assemble import spec_of
+    from dtdc_twin.calibration import excitation, logs
+    from dtdc_twin.calibration.replay import machine_for
+    from dtdc_twin.metrics import summarize
+
+    ran, trajectory, simulation = excitation.play(sc, source, run, experiment.period)
+    if path.suffix.lower() == ".rrd":
+        summary = summarize(trajectory, ran.metrics).as_dict()
+        content = recording.RecordingContent(ran.name, scenario.dump(ran), summary,
+                                             views=spec_of(ran).views,
+                                             model=simulation.plant.model)
+        recording.write(trajectory, content, path)
+        return
+    schema = machine_for(sc, source).schema(sc)
+    logs.write(path, excitation.as_log(trajectory, schema, run.payload, str(path)), schema)
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    import yaml
+
+    from dtdc_twin import scenario
+    from dtdc_twin.calibration import fit, logs, parameters, report
+    from dtdc_twin.calibration.replay import machine_for
+
+    source = str(args.scenario)
+    sc = scenario.load(args.scenario, args.overrides)
+    machine = machine_for(sc, source)
+    check_writable(args.out, ".yaml", "--out")
+    report_path = args.report or args.out.with_suffix(".png")
+    check_writable(report_path, ".png", "--report")
+    if args.noise is not None and not args.noise > 0:
+        raise OutputError(f"--noise: must be > 0, got {args.noise}")
+    if not args.pressure_weight >= 0 or args.max_iterations < 1:
+        raise OutputError("--pressure-weight must be >= 0 and --max-iterations >= 1")
+    parameters.parse(args.fit, machine.keys, machine.values(sc, source), machine.kind)
+    schema = machine.schema(sc)
+    fit_logs = logs.read_all(args.logs, schema)
+    holdout = logs.read_all(args.holdout, schema) if args.holdout else []
+    options = fit.Options(pressure_weight=args.pressure_weight,
+                          max_iterations=args.max_iterations,
+                          **({"noise": args.noise} if args.noise is not None else {}))
+    result = fit.calibrate(machine, sc, source, fit_logs, holdout, args.fit, options)
+    calibrated = scenario.with_overrides(
+        sc, [f"name={sc.name}_calibrated", *parameters.overrides(result.fitted)], source)
+    raw = calibrated.model_dump(mode="json", by_alias=True, exclude_unset=True)
+    text = report.table(result)
+    header = "".join(f"# {line}\n".replace("# \n", "#\n") for line in [
+        f"Calibrated by `dtdc-twin calibrate` from {source} on "
+        + ", ".join(str(p) for p in args.logs) + ":", *text.splitlines()])
+    from dtdc_twin.output import atomic_path
+
+    with atomic_path(args.out) as tmp:
+        tmp.write_text(header + yaml.safe_dump(raw, sort_keys=False))
+    report.plot(result, report_path, f"{sc.name}: calibration on "
+                + ", ".join(p.name for p in args.logs))
+    if args.json:
+        print(json.dumps({**report.as_dict(result), "scenario": str(args.out),
+                          "report": str(report_path)}, indent=2))
+    else:
+        print(text)
+        print(f"calibrated scenario: {args.out}\nreport: {report_path}")
     return 0
 
 

@@ -36,7 +36,9 @@ VARIANTS = {
     ]),
     "two_link_pid": (PID, [
         [], ["plant.payload_mass=0"], ["plant.payload_mass=600", "seed=4",
-                                        "sensors.quantization=1e-4"]]),
+                                        "sensors.quantization=1e-4"],
+        ["plant.joint_damping=[2.0e4, 2.0e3]", "plant.joint_friction=[1.0e3, 3.0e3]"],
+        ["plant.joint_friction=[0.0, 500.0]"]]),
     "excavator_dt_tdc": (LEVELLING, [
         [],
         ["plant.payload_mass=0.2", "plant.hydraulics.pump_flow=1.0e-5"],

@@ -150,6 +150,11 @@ class ExcavatorPlant(MujocoPlant):
         fx, fz = (0.0 if s is None else float(s(t)) for s in self.tip_force)
         return fx, fz
 
+    @property
+    def supply_pressure(self) -> Vector:
+        """P_s [Pa], (n,): the pump's outlet pressure of the last hydraulic update."""
+        return self._circuit.supply_pressure.copy()
+
     def tracked(self) -> Vector:
         velocity = self._sensordata[:, self._tip_velocity]
         omega = self.qvel[:, self._hinges].sum(axis=1)

@@ -11,9 +11,11 @@ from dtdc_twin.config import ScenarioBase
 from dtdc_twin.controllers.base import Controller
 from dtdc_twin.errors import ScenarioError
 from dtdc_twin.machines.spec import MachineSpec
+from dtdc_twin.machines.two_link import names
 from dtdc_twin.machines.two_link.baselines import ComputedTorque, JointPID
 from dtdc_twin.machines.two_link.config import ComputedTorqueConfig, PIDConfig, TwoLinkScenario
 from dtdc_twin.machines.two_link.design import manipulator_design_model
+from dtdc_twin.machines.two_link.model import build_model
 from dtdc_twin.machines.two_link.plant import TwoLinkArmPlant, home
 from dtdc_twin.machines.two_link.point_mass import PointMassArm
 from dtdc_twin.reference import LinearReference
@@ -33,7 +35,9 @@ def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
             [s.plant.payload_mass for s in typed], q0, first.period,
             arm, first.sensors.lowpass_time_constant,
             [[(c.time, c.mass) for c in s.plant.payload_changes]
-             for s in typed])
+             for s in typed],
+            _per_joint(typed, "joint_damping", "dof_damping"),
+            _per_joint(typed, "joint_friction", "dof_frictionloss"))
     lo, hi = plant.model.jnt_range.T
     for q, source in zip(q0, sources, strict=True):
         if np.any(q < lo) or np.any(q > hi):
@@ -41,6 +45,18 @@ def build(scenarios: Sequence[ScenarioBase], sources: Sequence[str]) -> Parts:
                                 f"(allowed: q1 in [{lo[0]}, {hi[0]}], q2 in [{lo[1]}, {hi[1]}])")
     reference = building.reference(first, 2, sources[0])
     return Parts(plant, _controller(first, arm, plant, reference, sources[0]), reference)
+
+
+def _per_joint(scenarios: Sequence[TwoLinkScenario], key: str,
+               field: str) -> np.ndarray | None:
+    """Per simulation and joint, the scenarios' `plant.<key>` or the MJCF's `field` where a
+    scenario leaves it unset, (n, 2); None if none sets it."""
+    values = [getattr(s.plant, key) for s in scenarios]
+    if all(v is None for v in values):
+        return None
+    model = build_model()
+    default = getattr(model, field)[[model.joint(j).dofadr[0] for j in names.JOINTS]]
+    return np.array([default if v is None else v for v in values], dtype=float)
 
 
 def _controller(scenario: TwoLinkScenario, arm: PointMassArm, plant: TwoLinkArmPlant,
@@ -61,4 +77,5 @@ def _controller(scenario: TwoLinkScenario, arm: PointMassArm, plant: TwoLinkArmP
 
 
 SPEC = MachineSpec(kind="two_link_arm", scenario=TwoLinkScenario, build=build,
-                   batch_keys=("plant.payload_mass", "plant.payload_changes", "plant.q0"))
+                   batch_keys=("plant.payload_mass", "plant.payload_changes", "plant.q0",
+                               "plant.joint_damping", "plant.joint_friction"))

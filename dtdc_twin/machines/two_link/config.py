@@ -28,12 +28,16 @@ class PayloadChange(Strict):
 
 class TwoLinkPlantConfig(Strict):
     """The two-link heavy arm in MuJoCo (`models/two_link_arm`): payload [kg] at the stick
-    tip, its changes during the run, initial joint angles [rad] (None: the `home` keyframe)."""
+    tip, its changes during the run, initial joint angles [rad] (None: the `home` keyframe),
+    joint viscous damping [N·m·s/rad] and Coulomb friction [N·m] per joint (boom, stick;
+    None: the MJCF's values, e.g. calibrated ones from `dtdc-twin calibrate`)."""
 
     kind: Literal["two_link_arm"]
     payload_mass: PayloadMass = 0.0
     payload_changes: tuple[PayloadChange, ...] = ()
     q0: tuple[float, float] | None = None
+    joint_damping: tuple[NonNegativeFloat, NonNegativeFloat] | None = None
+    joint_friction: tuple[NonNegativeFloat, NonNegativeFloat] | None = None
 
 
 class PIDConfig(Strict):

@@ -34,6 +34,11 @@ class TwoLinkArmPlant(MujocoPlant):
       filter_time_constant: sensor low-pass τ_f [s] or None.
       payload_changes: per simulation, (time [s], new mass [kg]) pairs: payload picked up or
         dropped.
+      joint_damping: viscous damping per simulation and joint [N·m·s/rad], (n, 2) (the
+        MJCF's ``dof_damping``); None: the model's values.
+      joint_friction: Coulomb friction per simulation and joint [N·m], (n, 2) (the MJCF's
+        ``dof_frictionloss``); None: the model's values.
+      qd0: initial joint rates per simulation [rad/s], (n, 2); None: at rest.
     """
 
     input_names: tuple[str, ...] = ("tau1", "tau2")
@@ -48,7 +53,9 @@ class TwoLinkArmPlant(MujocoPlant):
 
     def __init__(self, payload_mass: ArrayLike, q0: ArrayLike, period: float,
                  design: PointMassArm, filter_time_constant: float | None,
-                 payload_changes: Sequence[Sequence[tuple[float, float]]] = ()) -> None:
+                 payload_changes: Sequence[Sequence[tuple[float, float]]] = (),
+                 joint_damping: ArrayLike | None = None, joint_friction: ArrayLike | None = None,
+                 qd0: ArrayLike | None = None) -> None:
         self.payload_mass = np.asarray(payload_mass, dtype=float).reshape(-1)
         n = self.payload_mass.size
         model = build_model()
@@ -66,6 +73,13 @@ class TwoLinkArmPlant(MujocoPlant):
         self._force = self.batch.bind("actuator_force")
         self._site_xpos = self.batch.bind("site_xpos")
         self._mass = self.batch.expand("body_mass")
+        self.qd0 = np.zeros((n, 2)) if qd0 is None else np.broadcast_to(
+            np.asarray(qd0, dtype=float), (n, 2)).copy()
+        for field, values in (("dof_damping", joint_damping),
+                              ("dof_frictionloss", joint_friction)):
+            if values is not None:  # per-simulation model fields, kept by every reset
+                self.batch.expand(field)[:, self._dof] = np.broadcast_to(
+                    np.asarray(values, dtype=float), (n, 2))
 
     def _set_masses(self) -> None:
         self._mass[:, self._payload_body] = self.payload_mass
@@ -78,6 +92,7 @@ class TwoLinkArmPlant(MujocoPlant):
 
     def _initial_state(self) -> None:
         self.qpos[:, self._qpos] = self.q0
+        self.qvel[:, self._dof] = self.qd0
 
     def tracked(self) -> Vector:
         return self.qpos[:, self._qpos]
