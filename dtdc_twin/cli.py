@@ -112,11 +112,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", type=float,
                    help="measurement noise σ for judging identifiability [mm of stroke, "
                    "mrad of angle] (default 0.05)")
-    p.add_argument("--pressure-weight", type=float, default=1.0,
-                   help="weight of a logged supply pressure [mm per bar] (0: ignore it)")
+    p.add_argument("--pressure-weight", type=float, default=0.0,
+                   help="fit a logged supply pressure too, with this weight [mm per bar]: "
+                   "the stroke noise over the pressure noise (default 0: strokes only)")
     p.add_argument("--max-iterations", type=int, default=40)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(command=_calibrate)
+
+    p = sub.add_parser("export", help="write a recording's time series as one table")
+    p.add_argument("recording", type=Path, help="a run's .rrd recording")
+    p.add_argument("--out", type=Path, required=True,
+                   help="the table: .parquet or .csv (columns sim_time [s], "
+                   "<series>/<channel>)")
+    p.set_defaults(command=_export)
 
     p = sub.add_parser("report", help="regenerate every reproduced paper figure and its numbers")
     p.add_argument("--out", type=Path, default=Path("docs/figures"),
@@ -126,6 +134,20 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", parents=[overrides], help="validate scenarios without running")
     p.add_argument("scenarios", type=Path, nargs="+")
     p.set_defaults(command=_check)
+
+    p = sub.add_parser("robustness", parents=[overrides],
+                       help="run a scenario's controller at several payloads, check bounds "
+                       "(exit 1 if one is exceeded)")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--payloads", metavar="M1,M2,...",
+                   help="payload masses [kg] (default: the machine's, e.g. 0,100,300,600,1000 "
+                   "for the arm)")
+    p.add_argument("--bound", dest="bounds", action="append", default=[],
+                   metavar="NAME[@PAYLOAD]=LIMIT",
+                   help="e.g. peak_error_rad=0.08 or peak_error_ratio@300=3.5 (repeatable; "
+                   "an unknown NAME lists them all)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(command=_robustness)
 
     p = sub.add_parser("sweep", parents=[overrides],
                        help="run a scenario over a grid of keys and Monte-Carlo samples")
@@ -427,6 +449,14 @@ def _calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from dtdc_twin.export import export
+
+    rows = export(args.recording, args.out)  # the output is checked before the input is read
+    print(f"{rows} samples: {args.out}")
+    return 0
+
+
 def _report(args: argparse.Namespace) -> int:
     from dtdc_twin.report import generate
 
@@ -447,6 +477,17 @@ def _check(args: argparse.Namespace) -> int:
         print(f"ok: {path} ({sc.name}: {sc.controller.kind} on {sc.plant.kind}, "
               f"T = {sc.period:g} s, {sc.n_samples} samples)")
     return 0
+
+
+def _robustness(args: argparse.Namespace) -> int:
+    from dtdc_twin import robustness, scenario
+
+    sc = scenario.load(args.scenario, args.overrides)
+    payloads = None if args.payloads is None else robustness.parse_payloads(args.payloads)
+    result = robustness.check(sc, str(args.scenario), payloads,
+                              robustness.parse_bounds(args.bounds))
+    print(json.dumps(result.as_dict(), indent=2) if args.json else result.table())
+    return 0 if result.passed else 1
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -61,7 +61,7 @@ class Options:
     """
 
     noise: float = 0.05
-    pressure_weight: float = 1.0
+    pressure_weight: float = 0.0
     max_iterations: int = 40
     step: float = 1e-5
     max_sigma: float = 0.1

@@ -308,13 +308,23 @@ def _read_parquet(source: str) -> dict[str, tuple[str | None, Vector]]:
 
 def _read_rrd(source: str, schema: LogSchema) -> dict[str, tuple[str | None, Vector]]:
     from dtdc_twin import recording
+    from dtdc_twin.errors import RecordingError
 
+    entities = {"measured": recording.entity("measured"),
+                "control": recording.entity("control")}
+    if schema.pressure_truth is not None:
+        entities["pressure"] = recording.entity(schema.pressure_truth[0])
     try:
-        text = recording.read_text(source, "/scenario")
-        scenario = yaml.safe_load(text.strip().removeprefix("```yaml").removesuffix("```"))
-    except Exception as exc:  # rerun raises its own types on a file that is not a recording
-        raise LogError(source, "", f"not a recording of dtdc-twin (no scenario: {exc})") \
-            from None
+        with recording.Reader(source) as reader:
+            text = str(reader.static("/scenario", "TextDocument:text")[0])
+            present = reader.components()
+            series = {key: reader.series(name) for key, name in entities.items()
+                      if name in present}
+    except RecordingError as exc:
+        raise LogError(source, "", str(exc).removeprefix(f"{source}: ")) from None
+    except Exception as exc:  # rerun's own errors on a recording not written by dtdc-twin
+        raise LogError(source, "", f"not a recording of a dtdc-twin run ({exc})") from None
+    scenario = yaml.safe_load(text.strip().removeprefix("```yaml").removesuffix("```"))
     plant = scenario.get("plant", {}) if isinstance(scenario, dict) else {}
     if plant.get("kind") != schema.machine:
         raise LogError(source, "", f"a recording of a {plant.get('kind')} run (allowed: "
@@ -322,16 +332,11 @@ def _read_rrd(source: str, schema: LogSchema) -> dict[str, tuple[str | None, Vec
     if plant.get("payload_changes"):
         raise LogError(source, "payload", "the payload changes during the run (allowed: one "
                        "payload per log)")
-    entities = {"measured": recording.entity("measured"),
-                "control": recording.entity("control")}
-    if schema.pressure_truth is not None:
-        entities["pressure"] = recording.entity(schema.pressure_truth[0])
-    try:
-        series = recording.read(source, list(entities.values()))
-    except Exception as exc:
-        raise LogError(source, "", f"cannot read its series ({exc})") from None
-    t, measured = series[entities["measured"]]
-    t_u, control = series[entities["control"]]
+    for key in ("measured", "control"):
+        if key not in series:
+            raise LogError(source, key, f"missing: no series {entities[key]} in the recording")
+    t, measured = series["measured"]
+    t_u, control = series["control"]
     if t_u.shape != t.shape or np.any(t_u != t):
         raise LogError(source, "control", "not sampled at the times of the measurements")
     out: dict[str, tuple[str | None, Vector]] = {"time": ("s", t)}
@@ -341,8 +346,9 @@ def _read_rrd(source: str, schema: LogSchema) -> dict[str, tuple[str | None, Vec
                            f"{len(group)} channels)")
         for j, column in enumerate(group):
             out[column.name] = (column.unit, values[:, j])
-    if schema.pressure is not None and schema.pressure_truth is not None:
-        t_p, pressure = series[entities["pressure"]]
+    if schema.pressure is not None and schema.pressure_truth is not None \
+            and "pressure" in series:
+        t_p, pressure = series["pressure"]
         if t_p.shape == t.shape:
             _, index, factor = schema.pressure_truth
             out[schema.pressure.name] = (schema.pressure.unit, pressure[:, index] * factor)
