@@ -10,10 +10,14 @@ Two designs, each starting and ending with the valves closed for `REST` seconds:
   1 mm from where the valve's turn began, ∓0.8 until it is back (at most 2 s). It crosses
   every dead zone edge from both sides and settles at every level: the dead zones, the
   servo lag, the pump flow and the valve's static characteristic Γ (``identify --log``).
-- ``prbs``: every valve at once, each holding a random level in ±[0.3, 1] for a random
-  0.1–0.5 s (towards mid-stroke once a cylinder is beyond a quarter of its range from the
-  middle): the valves share the pump, loads change with the pose, and the switching is
-  irregular. A different experiment from ``steps``, for hold-out validation.
+- ``prbs``: a random valve at a time holding a random level in ±[0.3, 1] for a random
+  0.1–0.5 s (towards mid-stroke once its cylinder is beyond a quarter of its range from the
+  middle): irregular switching, levels and order, no settling. A different experiment from
+  ``steps``, for hold-out validation. One valve at a time: with several valves open and an
+  overrunning load (the boom lowering: supply pressure 0, anti-cavitation make-up) the
+  twin's circuit chatters (cylinder speeds alternating by ±0.3 m/s from sample to sample)
+  and its trajectory changes by millimetres for a 1e-12 rad change of the initial pose, so
+  that no replay can follow it.
 
 The plan is made on the base scenario's twin (one per payload asked), sample by sample; the
 result lists, per parameter of the hydraulic truth model, the RMS stroke change a +1 %
@@ -49,6 +53,8 @@ DESIGNS = ("steps", "prbs")
 REST = 0.2
 #: Recentring command magnitude and its longest hold [s]; distance that triggers it [m].
 RECENTRE_COMMAND, RECENTRE_LIMIT, RECENTRE_DISTANCE = 0.8, 2.0, 1e-3
+#: Decimals of the commands of a designed experiment (1e-4: a servo pulse of 0.05 µs).
+RESOLUTION_DIGITS = 4
 #: prbs: level magnitudes and hold times [s].
 PRBS_LEVELS, PRBS_HOLD = (0.3, 1.0), (0.1, 0.5)
 
@@ -93,7 +99,7 @@ class Experiment:
         data: dict[str, Any] = {
             "machine": "excavator", "design": self.design, "period": self.period,
             "runs": [{"payload": r.payload, "duration": round(r.duration, 9),
-                      "holds": [[round(float(x), 9) for x in h] for h in r.holds]}
+                      "holds": [[float(x) for x in h] for h in r.holds]}
                      for r in self.runs],
             "sensitivity": {k: float(f"{v:.4g}") for k, v in self.sensitivity.items()},
             "not_excited": dict(self.not_excited),
@@ -160,21 +166,27 @@ class _Planner:
         return self.plant.measure()[0]
 
     def hold(self, u: Sequence[float], samples: int) -> None:
+        command = _resolution(u)
         for _ in range(samples):
-            self.plant.advance(np.asarray(u, dtype=float)[None], self._active)
-        self._append(u, samples)
+            self.plant.advance(command[None], self._active)
+        self._append(command, samples)
 
     def hold_until(self, u: Sequence[float], done: Any, limit: int) -> None:
-        samples = 0
+        command, samples = _resolution(u), 0
         while samples < limit and not done(self.stroke):
-            self.plant.advance(np.asarray(u, dtype=float)[None], self._active)
+            self.plant.advance(command[None], self._active)
             samples += 1
         if samples:
-            self._append(u, samples)
+            self._append(command, samples)
 
-    def _append(self, u: Sequence[float], samples: int) -> None:
+    def _append(self, u: Vector, samples: int) -> None:
         a, b, c = (float(x) for x in u)
         self.holds.append((round(samples * self.period, 9), a, b, c))
+
+
+def _resolution(u: Sequence[float]) -> Vector:
+    """Commands rounded to `RESOLUTION_DIGITS`, as the experiment file holds them exactly."""
+    return np.round(np.asarray(u, dtype=float), RESOLUTION_DIGITS) + 0.0
 
 
 def _steps(planner: _Planner, levels: int, hold: float) -> None:
@@ -197,19 +209,16 @@ def _steps(planner: _Planner, levels: int, hold: float) -> None:
 
 def _prbs(planner: _Planner, duration: float, seed: int) -> None:
     rng = np.random.default_rng(seed)
-    T, total = planner.period, round(duration / planner.period)
-    u, left = np.zeros(3), np.zeros(3, dtype=int)
+    total, done = round(duration / planner.period), 0
     quarter = 0.25 * (planner.high - planner.low)
-    done = 0
     while done < total:
-        for i in np.flatnonzero(left == 0):
-            offset = planner.stroke[i] - planner.mid[i]
-            sign = -np.sign(offset) if abs(offset) > quarter[i] else rng.choice((-1.0, 1.0))
-            u[i] = sign * rng.uniform(*PRBS_LEVELS)
-            left[i] = round(rng.uniform(*PRBS_HOLD) / T)
-        step = int(min(left.min(), total - done))
-        planner.hold(u.tolist(), step)
-        left -= step
+        i = int(rng.integers(3))
+        offset = planner.stroke[i] - planner.mid[i]
+        sign = -np.sign(offset) if abs(offset) > quarter[i] else rng.choice((-1.0, 1.0))
+        u = [0.0, 0.0, 0.0]
+        u[i] = float(sign * rng.uniform(*PRBS_LEVELS))
+        step = min(round(rng.uniform(*PRBS_HOLD) / planner.period), total - done)
+        planner.hold(u, step)
         done += step
 
 

@@ -99,35 +99,41 @@ def plot(c: Calibration, path: str | Path, title: str) -> None:
     shown = [c.traces[0]] + ([c.traces[n_fit]] if c.holdout is not None else [])
     kinds = ["fitted"] + (["hold-out"] if c.holdout is not None else [])
     factor = 1e3
-    fig = plt.figure(figsize=(13, 3.2 * (len(shown) + 1)), constrained_layout=True)
-    grid = fig.add_gridspec(len(shown) + 1, 3)
+    fig = plt.figure(figsize=(14, 3.0 * (len(shown) + 1)), constrained_layout=True)
+    grid = fig.add_gridspec(len(shown) + 1, 3, width_ratios=(1.0, 1.0, 0.9))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    from matplotlib.lines import Line2D
+
+    styles = [Line2D([], [], color="0.4", lw=2.0, alpha=0.45, label="measured"),
+              Line2D([], [], color="0.2", lw=0.9, ls=":", label="twin, initial values"),
+              Line2D([], [], color="0.2", lw=0.9, ls="--", label="twin, fitted values")]
+    channel_handles = [Line2D([], [], color=colors[j % len(colors)], lw=1.5, label=channel)
+                       for j, channel in enumerate(c.channels)]
     for row, (trace, kind) in enumerate(zip(shown, kinds, strict=True)):
         ax = fig.add_subplot(grid[row, :2])
-        for j, channel in enumerate(c.channels):
+        for j in range(len(c.channels)):
             color = colors[j % len(colors)]
-            ax.plot(trace.t, trace.measured[:, j] * factor, color=color, lw=2.0, alpha=0.45,
-                    label=f"{channel} measured")
-            ax.plot(trace.t, trace.before[:, j] * factor, color=color, lw=0.9, ls=":",
-                    label=f"{channel} twin before")
-            ax.plot(trace.t, trace.after[:, j] * factor, color=color, lw=0.9, ls="--",
-                    label=f"{channel} twin after")
-        ax.set_title(f"{kind} log {Path(trace.source).name}: measured vs twin")
+            ax.plot(trace.t, trace.measured[:, j] * factor, color=color, lw=2.0, alpha=0.45)
+            ax.plot(trace.t, trace.before[:, j] * factor, color=color, lw=0.9, ls=":")
+            ax.plot(trace.t, trace.after[:, j] * factor, color=color, lw=0.9, ls="--")
+        ax.set_title(f"{kind} log {Path(trace.source).name}: measured vs twin", fontsize=10)
         ax.set_ylabel(f"[{c.output_unit}]")
-        ax.legend(fontsize=7, ncol=len(c.channels), loc="best")
+        ax.legend(handles=channel_handles + styles, fontsize=7, ncol=2, loc="upper left",
+                  bbox_to_anchor=(1.0, 1.0))
     ax = fig.add_subplot(grid[len(shown), :2])
     for i, trace in enumerate(c.traces):
-        kind = "fit" if i < n_fit else "hold-out"
-        for j, channel in enumerate(c.channels):
+        for j in range(len(c.channels)):
             ax.plot(trace.t, (trace.after[:, j] - trace.measured[:, j]) * factor, lw=0.7,
-                    color=colors[j % len(colors)], ls="-" if i < n_fit else "--",
-                    label=f"{channel} ({kind} {Path(trace.source).name})")
-    ax.set_title("residual after calibration (twin − measured)")
+                    color=colors[j % len(colors)], ls="-" if i < n_fit else "--")
+    ax.set_title("residual after calibration, twin − measured (solid: fitted logs, dashed: "
+                 "hold-out)", fontsize=10)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"[{c.output_unit}]")
-    ax.legend(fontsize=7, ncol=3, loc="best")
+    ax.legend(handles=channel_handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax = fig.add_subplot(grid[:, 2])
+    ax.axis("off")
     if c.correlation.size:
+        ax.axis("on")
         image = ax.imshow(c.correlation, vmin=-1, vmax=1, cmap="RdBu_r")
         labels = [name.removeprefix("plant.").removeprefix("hydraulics.")
                   for name in c.correlated]
@@ -136,7 +142,7 @@ def plot(c: Calibration, path: str | Path, title: str) -> None:
         for (a, b), value in np.ndenumerate(c.correlation):
             ax.text(b, a, f"{value:+.2f}", ha="center", va="center", fontsize=6)
         fig.colorbar(image, ax=ax, shrink=0.5, label="correlation")
-    ax.set_title("fitted parameters' correlation")
+    ax.set_title("correlation of the fitted parameters", fontsize=10)
     fig.suptitle(title)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=100, format="png")
