@@ -27,8 +27,7 @@ from dtdc_twin.cli import main
 from dtdc_twin.machines.excavator.config import ExcavatorScenario
 from dtdc_twin.paths import SCENARIOS_DIR
 
-BASE = SCENARIOS_DIR / "excavator" / "hold_payload.yaml"
-EMPTY = ["plant.payload_mass=0"]
+BASE = SCENARIOS_DIR / "excavator" / "levelling_dt_tdc_0kg.yaml"
 KEYS = ["plant.hydraulics.pump_flow,plant.hydraulics.dead_zone,"
         "plant.hydraulics.servo_time_constant"]
 NOISE = ["sensors.noise_std=2e-5", "sensors.quantization=2.5e-5"]
@@ -54,7 +53,7 @@ def overrides(truth: dict[str, float]) -> list[str]:
 
 @pytest.fixture(scope="module")
 def base() -> ExcavatorScenario:
-    sc = scenario.load(BASE, EMPTY)
+    sc = scenario.load(BASE)
     assert isinstance(sc, ExcavatorScenario)
     return sc
 
@@ -110,7 +109,7 @@ def test_noise_free_logs_recover_every_parameter_and_the_hold_out_drops(
         paths.append(str(path))
     out = tmp_path / "calibrated.yaml"
     assert main(["calibrate", str(BASE), paths[0], "--holdout", paths[1], "--fit", *KEYS,
-                 "--set", *EMPTY, "--out", str(out), "--json"]) == 0
+                 "--out", str(out), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     fitted = {p["parameter"]: p["fitted"] for p in result["parameters"]}
     for key, true in SLOW.items():
@@ -121,7 +120,7 @@ def test_noise_free_logs_recover_every_parameter_and_the_hold_out_drops(
     assert calibrated.plant.hydraulics["dead_zone"] == pytest.approx(
         [fitted[f"plant.hydraulics.dead_zone.{c}"] for c in ("boom", "stick", "bucket")])
     assert Path(result["report"]).stat().st_size > 10_000
-    assert yaml.safe_load(out.read_text())["name"] == "hold_payload_calibrated"
+    assert yaml.safe_load(out.read_text())["name"] == "levelling_dt_tdc_0kg_calibrated"
 
 
 def test_noisy_logs_within_5_percent_inside_the_95_percent_interval(
@@ -166,7 +165,8 @@ def test_what_the_experiment_does_not_excite_is_flagged_not_fitted(
 def test_identify_from_a_steps_log_matches_the_twins_characteristic(
         base: ExcavatorScenario, tmp_path: Path) -> None:
     """Γ from a log of the steps experiment on the base twin against the paper's Fig. 10
-    procedure run on the twin at the same commands (same settle and window)."""
+    procedure run on the twin at the same commands (same settle and window): within 2 % of
+    the fastest speed (the log holds each level at another pose: at most 1.2 % here)."""
     from dtdc_twin.machines.excavator import build_plant
     from dtdc_twin.machines.excavator.characteristic import ValveCharacteristic
     from dtdc_twin.machines.excavator.identification import identify
@@ -176,11 +176,31 @@ def test_identify_from_a_steps_log_matches_the_twins_characteristic(
     schema = machine_for(base, str(BASE)).schema(base)
     logs.write(path, machine_log(base, experiment, NOMINAL, [], str(path)), schema)
     out = tmp_path / "gamma.csv"
-    assert main(["identify", str(BASE), "--set", *EMPTY, "--log", str(path),
+    assert main(["identify", str(BASE), "--log", str(path),
                  "--out", str(out)]) == 0
     from_log = ValveCharacteristic.load(out)
     np.testing.assert_allclose(from_log.u, np.linspace(-1, 1, 9))
     on_twin = identify(lambda n: build_plant([base.plant] * n, base.period, None,
                                              [str(BASE)] * n), base.period, 9)
     scale = np.abs(on_twin.v).max(axis=0)
-    assert np.all(np.abs(from_log.v - on_twin.v) <= 0.1 * scale)
+    assert np.all(np.abs(from_log.v - on_twin.v) <= 0.02 * scale)  # poses differ: 1.2 %
+
+
+def test_excite_designs_runs_and_logs_through_the_command_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Design on the base twin, run it on a 'machine' (--set), log it as a `.rrd`; the log
+    holds the experiment's commands. An arm scenario is refused: it has no valves."""
+    design, rrd = tmp_path / "steps.yaml", tmp_path / "machine.rrd"
+    assert main(["excite", str(BASE), "--out", str(design), "--levels", "2", "--hold", "0.2"]) \
+        == 0
+    assert "plant.hydraulics.relief_pressure: predicted σ" in capsys.readouterr().out
+    assert main(["excite", str(BASE), "--experiment", str(design), "--log", str(rrd),
+                 *[a for o in overrides(FAST) for a in ("--set", o)]]) == 0
+    experiment = excitation.Experiment.load(design)
+    sc = scenario.load(BASE)
+    log = logs.read(rrd, machine_for(sc, str(BASE)).schema(sc))
+    np.testing.assert_array_equal(log.u, experiment.runs[0].commands(experiment.period))
+    assert log.payload == 0.0 and log.pressure is not None
+    arm = SCENARIOS_DIR / "two_link" / "calibration_pid.yaml"
+    assert main(["excite", str(arm), "--out", str(tmp_path / "arm.yaml")]) == 2
+    assert "excite designs valve experiments for the excavator" in capsys.readouterr().err

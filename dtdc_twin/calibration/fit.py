@@ -43,6 +43,7 @@ from dtdc_twin.calibration.logs import MachineLog
 from dtdc_twin.calibration.parameters import FitParameter
 from dtdc_twin.calibration.replay import Machine, Prediction, Replay, Values, Vector
 from dtdc_twin.config import ScenarioBase
+from dtdc_twin.errors import ScenarioError
 
 
 @dataclass(frozen=True)
@@ -121,7 +122,8 @@ class Calibration:
     """Everything a calibration found.
 
     Attributes:
-      machine: the plant kind; output_unit: the residuals' unit.
+      machine: the plant kind; output_unit: the residuals' unit, output_factor: from the
+        measurements' SI unit to it.
       estimates: per parameter, in --fit order.
       correlation: correlation matrix of the fitted parameters, (f, f), labels in
         `correlated`.
@@ -136,6 +138,7 @@ class Calibration:
 
     machine: str
     output_unit: str
+    output_factor: float
     channels: tuple[str, ...]
     estimates: list[Estimate]
     correlation: Vector
@@ -386,6 +389,9 @@ def calibrate(machine: Machine, base: ScenarioBase, source: str, logs: Sequence[
     initial = machine.values(base, source)
     params = fit_parameters.parse(keys, machine.keys, initial, machine.kind)
     labels = [p.label for p in params]
+    if "plant.payload_mass" in labels and all(log.payload is not None for log in logs):
+        raise ScenarioError("--fit", "plant.payload_mass", "every log gives its payload "
+                            "(column payload): there is none to fit")
     replay = Replay(machine, base, source, logs, options.pressure_weight)
     problem = Problem(replay, params, initial, options.step)
     theta0 = np.array([p.initial / p.scale for p in params])
@@ -453,6 +459,7 @@ def calibrate(machine: Machine, base: ScenarioBase, source: str, logs: Sequence[
         traces += _traces(h_replay, h_before, h_after)
     return Calibration(
         machine=machine.kind, output_unit=machine.output_unit,
+        output_factor=machine.output_factor,
         channels=tuple(c.name for c in machine.schema(base).outputs), estimates=estimates,
         correlation=correlation, correlated=[labels[i] for i in range(k) if free[i]],
         fit=fit_residuals, holdout=holdout_residuals, traces=traces, fitted=fitted,

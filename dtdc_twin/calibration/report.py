@@ -98,7 +98,7 @@ def plot(c: Calibration, path: str | Path, title: str) -> None:
     n_fit = len(c.fit.sources)
     shown = [c.traces[0]] + ([c.traces[n_fit]] if c.holdout is not None else [])
     kinds = ["fitted"] + (["hold-out"] if c.holdout is not None else [])
-    factor = 1e3
+    factor = c.output_factor
     fig = plt.figure(figsize=(14, 3.0 * (len(shown) + 1)), constrained_layout=True)
     grid = fig.add_gridspec(len(shown) + 1, 3, width_ratios=(1.0, 1.0, 0.9))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
