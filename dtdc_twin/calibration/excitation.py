@@ -99,7 +99,7 @@ class Experiment:
         data: dict[str, Any] = {
             "machine": "excavator", "design": self.design, "period": self.period,
             "runs": [{"payload": r.payload, "duration": round(r.duration, 9),
-                      "holds": [[float(x) for x in h] for h in r.holds]}
+                      "holds": [_Row(float(x) for x in h) for h in r.holds]}
                      for r in self.runs],
             "sensitivity": {k: float(f"{v:.4g}") for k, v in self.sensitivity.items()},
             "not_excited": dict(self.not_excited),
@@ -109,8 +109,8 @@ class Experiment:
                   "u_stick, u_bucket], PWM\n# commands in [-1, 1] held for the duration, in "
                   "order, at the period [s].\n# sensitivity: RMS stroke change [mm] for a +1 "
                   "% change of the parameter, on the twin.\n")
-        return header + yaml.safe_dump(data, sort_keys=False, width=100,
-                                       default_flow_style=None)
+        return header + yaml.dump(data, Dumper=_Dumper, sort_keys=False, width=100,
+                                  allow_unicode=True, default_flow_style=False)
 
     def save(self, path: str | Path, source: str) -> None:
         with atomic_path(path) as tmp:
@@ -142,6 +142,18 @@ class Experiment:
                                         "(a multiple of the period, s), 3 commands in "
                                         f"[-1, 1]], got {list(hold)}")
         return experiment
+
+
+class _Row(list[float]):
+    """A hold, written on one line."""
+
+
+class _Dumper(yaml.SafeDumper):
+    pass
+
+
+_Dumper.add_representer(_Row, lambda dumper, row: dumper.represent_sequence(
+    "tag:yaml.org,2002:seq", row, flow_style=True))
 
 
 def _plant(base: ExcavatorScenario, source: str, payload: float) -> ExcavatorPlant:

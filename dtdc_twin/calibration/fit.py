@@ -45,6 +45,11 @@ from dtdc_twin.calibration.replay import Machine, Prediction, Replay, Values, Ve
 from dtdc_twin.config import ScenarioBase
 from dtdc_twin.errors import ScenarioError
 
+#: A parameter whose Jacobian column is below this fraction of the largest column is not
+#: excited: its effect is the replay's numerical noise (the circuit's Newton tolerance is
+#: 1e-10 of the pump flow).
+NOT_EXCITED = 1e-8
+
 
 @dataclass(frozen=True)
 class Options:
@@ -319,7 +324,7 @@ def inverse_diagonal(J: Vector) -> Vector:
 
 
 def screen(J: Vector, k_free: Sequence[int], labels: Sequence[str], noise: float,
-           max_sigma: float) -> dict[int, str]:
+           max_sigma: float, unit: str) -> dict[int, str]:
     """The parameters (indices into θ) that the logs cannot determine, with the reason:
     J's first len(k_free) columns are θ_i for i in k_free (scaled), the rest the states."""
     flagged: dict[int, str] = {}
@@ -327,8 +332,10 @@ def screen(J: Vector, k_free: Sequence[int], labels: Sequence[str], noise: float
     norms = np.linalg.norm(J, axis=0)
     scale = max(float(norms.max()), 1e-300)
     for col in list(columns):
-        if norms[col] <= 1e-12 * scale:
-            flagged[k_free[col]] = "not excited: the residuals do not change with it"
+        if norms[col] <= NOT_EXCITED * scale:
+            flagged[k_free[col]] = (f"not excited: the residuals change by "
+                                    f"{_rms(J[:, col]):.2g} {unit} RMS for +1 % of it "
+                                    "(the replay's numerical noise)")
             columns.remove(col)
     states = list(range(len(k_free), J.shape[1]))
     while columns:
@@ -340,9 +347,13 @@ def screen(J: Vector, k_free: Sequence[int], labels: Sequence[str], noise: float
         col = columns[worst]
         partner = _most_correlated(sub, worst, [labels[k_free[c]] for c in columns])
         flagged[k_free[col]] = (f"not identifiable: predicted σ {_percent(sigma[worst])} of "
-                                f"its scale at σ_n = {noise:g}{partner}")
+                                f"its scale at a noise of {noise:g} {unit}{partner}")
         columns.remove(col)
     return flagged
+
+
+def _rms(column: Vector) -> float:
+    return float(0.01 * np.sqrt(np.mean(column * column)))
 
 
 def _percent(x: float) -> str:
@@ -407,7 +418,8 @@ def calibrate(machine: Machine, base: ScenarioBase, source: str, logs: Sequence[
     full0 = np.concatenate([theta0, (states0 / problem.state_scale).reshape(-1)])
     J0 = jac_fn(full0[:, None], r0[:, None])
     sensitivity = _sensitivity(J0[:, :k])
-    flagged = screen(J0, list(range(k)), labels, options.noise, options.max_sigma)
+    flagged = screen(J0, list(range(k)), labels, options.noise, options.max_sigma,
+                     machine.output_unit)
 
     theta, predictions = theta0.copy(), before
     intervals = np.full(k, np.nan)

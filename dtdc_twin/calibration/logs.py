@@ -240,9 +240,10 @@ def _check_range(source: str, column: Column, data: Vector, t: Vector) -> None:
     outside = (data < column.low) | (data > column.high)
     if np.any(outside):
         k = int(np.flatnonzero(outside)[0])
-        raise LogError(source, column.name, f"{data[k]:g} {column.unit} at sample {k} "
+        unit = "" if column.unit == "1" else f" {column.unit}"
+        raise LogError(source, column.name, f"{data[k]:g}{unit} at sample {k} "
                        f"(t = {t[k]:g} s) is outside {column.what} [{column.low:g}, "
-                       f"{column.high:g}] {column.unit}")
+                       f"{column.high:g}]{unit}")
 
 
 def _split_header(text: str) -> tuple[str, str | None]:

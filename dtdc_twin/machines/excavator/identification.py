@@ -56,7 +56,9 @@ def identify_from_logs(logs: Sequence[MachineLog], settle: float = 0.3,
     """Γ_i(u) from logs of a machine (or the twin), the paper's procedure on recorded data:
     every stretch where one valve's command is held (the others closed) for at least
     `settle` + `window` seconds gives the velocity of its cylinder over the last `window`
-    of the hold (stroke differences). Repeated levels are averaged, u = 0 stands still;
+    of the hold: the least-squares slope of the strokes, zero when it is within three of
+    its standard deviations (from the fit's residuals: the sensor noise) of zero, so that a
+    noisy log still shows the dead zone. Repeated levels are averaged, u = 0 stands still;
     the grid is every level held, and each valve's table is interpolated onto it between
     its own levels, which must include −1 and +1.
 
@@ -78,8 +80,8 @@ def identify_from_logs(logs: Sequence[MachineLog], settle: float = 0.3,
             if moving.size != 1 or b - a < n_settle + n_window:
                 continue
             i = int(moving[0])
-            v = (y[b, i] - y[b - n_window, i]) / (n_window * period)
-            levels[i].setdefault(round(float(u[a, i]), 9), []).append(float(v))
+            levels[i].setdefault(round(float(u[a, i]), 9), []).append(
+                _slope(y[b - n_window:b + 1, i], period))
     sources = ", ".join(log.source for log in logs)
     for i, table in enumerate(levels):
         for end in (-1.0, 1.0):
@@ -96,6 +98,20 @@ def identify_from_logs(logs: Sequence[MachineLog], settle: float = 0.3,
         v[:, i] = np.interp(grid, u_i, v_i)
     try:
         return ValveCharacteristic(grid, v)
-    except ModelError as exc:
+    except (ModelError, ValueError) as exc:
         raise LogError(sources, "", f"these logs do not give a valve characteristic: "
                        f"{exc}") from None
+
+
+def _slope(strokes: np.ndarray, period: float) -> float:
+    """The least-squares velocity [m/s] of strokes sampled at `period`, 0 if it is within
+    3 σ of 0 (σ from the residuals; exact for a noise-free, quantization-free log)."""
+    t = np.arange(strokes.size) * period
+    t = t - t.mean()
+    slope = float(np.dot(t, strokes - strokes.mean()) / np.dot(t, t))
+    if strokes.size > 2:
+        residual = strokes - strokes.mean() - slope * t
+        sigma = float(np.sqrt(np.dot(residual, residual) / (strokes.size - 2) / np.dot(t, t)))
+        if abs(slope) <= 3.0 * sigma:
+            return 0.0
+    return slope
