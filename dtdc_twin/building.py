@@ -88,7 +88,7 @@ def plugin(config: PluginControllerConfig, plant: Plant, reference: LinearRefere
         machine=machine, kind=kind, period=period, reference=reference,
         input_names=tuple(plant.input_names), sensor_names=tuple(plant.sensor_names),
         tracked_names=tuple(plant.tracked_names),
-        units=MappingProxyType(dict(machines.spec_of(machine).units)),
+        units=MappingProxyType(machines.spec_of(machine).units.channels()),
         u_min=_frozen(plant.u_min), u_max=_frozen(plant.u_max),
         y_min=_frozen(plant.y_min), y_max=_frozen(plant.y_max), options=config.options)
 

@@ -67,10 +67,10 @@ class TwinEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
     reading outside is clipped: the sensor's range); ``reference``, r(k), bounded by its
     range over the run; ``time``, t_k [s] in [0, duration]. Never the truth.
 
-    Reward: −Σ_c (e_c / e_max)², e = tracked − desired from the truth, e_max the scenario's
-    ``metrics.max_abs_error`` (in each channel's unit): dimensionless, in [−m, 0] while the
-    run goes on. Terminated when the runner would stop the run (``diverged``, ``failed``),
-    truncated at its last sample. ``info``: ``time`` [s], ``status``.
+    Reward: −Σ_c (e_c / e_max,c)², e = tracked − desired from the truth, e_max,c the
+    scenario's ``metrics.max_abs_error`` of channel c (in its unit): dimensionless, in
+    [−m, 0] while the run goes on. Terminated when the runner would stop the run
+    (``diverged``, ``failed``), truncated at its last sample. ``info``: ``time`` [s], ``status``.
     """
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (Gymnasium's interface)
@@ -156,7 +156,7 @@ class TwinEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             s.advance()
         terminated = not bool(s.active[0])
         truncated = not terminated and s.k >= self.simulation.n_samples
-        e = s.error[0] / self.scenario.metrics.max_abs_error
+        e = s.error[0] / self.simulation.judge.max_abs_error  # per channel, in its unit
         reward = -float(e @ e) if np.all(np.isfinite(e)) else -float(len(e))
         return self._observation(), reward, terminated, truncated, self._info()
 

@@ -37,6 +37,7 @@ from dtdc_twin.errors import RecordingError
 from dtdc_twin.machines.spec import DEFAULT_VIEWS
 from dtdc_twin.output import atomic_path
 from dtdc_twin.trajectory import Trajectory
+from dtdc_twin.views import View, panels
 
 APP_ID = "dtdc_twin"
 TIMELINE = "sim_time"
@@ -56,6 +57,7 @@ class RecordingContent:
       name: recording name (the scenario's name).
       scenario_yaml: the effective scenario, as YAML (its hash is the recording id).
       summary: metric → value, stored as a table.
+      units: metric → its unit, the table's unit column.
       versions: package → version, stored in the recording (default: this environment's).
       views: plot layout: the machine's views (`dtdc_twin.machines.spec.View`).
       model: the MuJoCo model of the plant, for the 3D view (with the trajectory's body
@@ -65,8 +67,9 @@ class RecordingContent:
     name: str
     scenario_yaml: str
     summary: Mapping[str, Any] = field(default_factory=dict)
+    units: Mapping[str, str] = field(default_factory=dict)
     versions: Mapping[str, str] = field(default_factory=lambda: package_versions())
-    views: Sequence[tuple[str, Sequence[str]]] = DEFAULT_VIEWS
+    views: Sequence[View] = DEFAULT_VIEWS
     model: mujoco.MjModel | None = None
 
 
@@ -91,23 +94,31 @@ def recording_id(scenario_yaml: str) -> str:
     return str(uuid.uuid5(_ID_NAMESPACE, scenario_yaml))
 
 
-def plot_views(series: Iterable[str], views: Sequence[tuple[str, Sequence[str]]]
-               ) -> list[tuple[str, list[str]]]:
-    """The plot panels of a run with these series: each of `views` with the series it
-    names that the run has (views with none are left out), then one panel per series that
-    no view names, titled by its name, so that every series is in some panel."""
-    present = list(series)
-    panels = [(title, [s for s in names if s in present]) for title, names in views]
-    named = {s for _, names in views for s in names}
-    return [p for p in panels if p[1]] + [(s, [s]) for s in present if s not in named]
+def plot_views(series: Iterable[str], views: Sequence[View]) -> list[View]:
+    """The views of a run with these series: `views`, then one for each series that no view
+    names, titled by its name and without a unit (one panel per unit of its channels), so
+    that every series is in some panel (`dtdc_twin.views.panels` drops the empty ones)."""
+    named = {s for view in views for s in view.series}
+    return [*views, *(View(s, (s,)) for s in series if s not in named)]
 
 
-def blueprint(trajectory: Trajectory, views: Sequence[tuple[str, Sequence[str]]],
+def blueprint(trajectory: Trajectory, views: Sequence[View],
               with_scene: bool = False) -> rrb.Blueprint:
-    """Plot views of every series (`plot_views`), the summary and the scenario text beside
-    them, and the 3D scene on top when there is one."""
-    plots = [rrb.TimeSeriesView(name=title, contents=[entity(s) for s in names])
-             for title, names in plot_views(trajectory.series, views)]
+    """Plot views of every series (`plot_views`), one unit each (`dtdc_twin.views.panels`,
+    in the data's SI unit, named with it: ``Bucket angular rate vs joystick [rad/s]``; the
+    channels of a series in other units hidden in that view), the summary and the scenario
+    text beside them, and the 3D scene on top when there is one."""
+    plots = []
+    for panel in panels(plot_views(trajectory.series, views), trajectory.series):
+        overrides: dict[Any, Any] = {}
+        for name, channels in panel.channels.items():
+            size = len(trajectory.series[name].channels)
+            if len(channels) < size:
+                overrides[entity(name)] = rr.SeriesLines(
+                    visible_series=[i in channels for i in range(size)])
+        plots.append(rrb.TimeSeriesView(
+            name=f"{panel.title} [{panel.unit}]" if panel.unit else panel.title,
+            contents=[entity(s) for s in panel.channels], overrides=overrides or None))
     side = rrb.Vertical(rrb.TextDocumentView(origin="/summary", name="Summary"),
                         rrb.TextDocumentView(origin="/scenario", name="Scenario"),
                         row_shares=[1, 2])
@@ -148,7 +159,10 @@ def _log(rec: rr.RecordingStream, trajectory: Trajectory, content: RecordingCont
     for name, series in trajectory.series.items():
         path = entity(name)
         label = name.removeprefix("controller/")
-        rec.log(path, rr.SeriesLines(names=[f"{label} {c}" for c in series.channels]),
+        units = series.units or ("",) * len(series.channels)
+        rec.log(path, rr.SeriesLines(names=[f"{label} {c} [{u}]" if u else f"{label} {c}"
+                                            for c, u in zip(series.channels, units,
+                                                            strict=True)]),
                 static=True)
         rec.log(path, rr.AnyValues(channels=list(series.channels)), static=True)
         rec.send_columns(path, indexes=index,
@@ -157,8 +171,10 @@ def _log(rec: rr.RecordingStream, trajectory: Trajectory, content: RecordingCont
                                          media_type=rr.MediaType.MARKDOWN), static=True)
     versions = "\n".join(f"- {k} {v}" for k, v in content.versions.items())
     rec.log("/meta", rr.TextDocument(versions, media_type=rr.MediaType.MARKDOWN), static=True)
-    rows = "\n".join(f"| {k} | {_fmt(v)} |" for k, v in content.summary.items())
-    text = f"**{content.name}**\n\n| metric | value |\n|---|---|\n{rows}\n\n{versions}\n"
+    rows = "\n".join(f"| {k} | {_fmt(v)} | {content.units.get(k, '')} |"
+                     for k, v in content.summary.items())
+    text = (f"**{content.name}**\n\n| metric | value | unit |\n|---|---|---|\n{rows}\n\n"
+            f"{versions}\n")
     rec.log("/summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
 

@@ -183,7 +183,7 @@ def check(scenario: Scenario, source: str, payloads: Sequence[float] | None = No
             raise ScenarioError("--payloads", exc.key, exc.message) from None
     plant = assemble(variants[0], source).plant  # every error before any run
     spec, tracked = spec_of(scenario), plant.tracked_names
-    quantities = _quantities(tracked, spec.units, spec.metric_units)
+    quantities = _quantities(tracked, spec.units.channels(), spec.metric_units)
     units = _units(quantities)
     for bound in bounds:
         if bound.name not in units:
@@ -204,7 +204,7 @@ def check(scenario: Scenario, source: str, payloads: Sequence[float] | None = No
             v.update(_ratios(v, base, tracked, quantities))
     verdicts = tuple(_verdict(b, masses, values) for b in bounds)
     shown = tuple(dict.fromkeys(b.name for b in bounds)) or tuple(
-        f"peak_error_after_{c}{_suffix(spec.units.get(c, '1'))}" for c in tracked)
+        f"peak_error_after_{c}{_suffix(spec.units.tracked.get(c, '1'))}" for c in tracked)
     return Robustness(
         title=f"robustness of {scenario.name}: {scenario.controller.kind} on {machine}, "
               f"T = {scenario.period:g} s, errors after t = {scenario.metrics.transient:g} s",

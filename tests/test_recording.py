@@ -21,6 +21,7 @@ from dtdc_twin.errors import OutputError
 from dtdc_twin.paths import SCENARIOS_DIR
 from dtdc_twin.simulation import run
 from dtdc_twin.trajectory import Trajectory
+from dtdc_twin.views import View
 from tests.helpers import FIRST_ORDER, run_file
 
 #: A short run of every machine.
@@ -84,16 +85,17 @@ def test_every_series_is_in_a_view_of_the_stored_blueprint(
     assert logged == {recording.entity(s) for s in recorded.trajectory.series}
     assert logged <= shown, sorted(logged - shown)
     titles = {name for _, name, _ in views}
-    for title, names in spec_of(recorded.scenario).views:
-        if any(n in recorded.trajectory.series for n in names):
-            assert title in titles
+    for view in spec_of(recorded.scenario).views:  # each with the unit of what it shows
+        if any(n in recorded.trajectory.series for n in view.series):
+            assert f"{view.title} [{view.unit}]" in titles
     assert ("3D" in {kind for kind, _, _ in views}) == (recorded.model is not None)
 
 
 def test_the_panels_are_the_views_then_one_per_series_no_view_names() -> None:
-    views = [("A", ("a", "b", "missing")), ("Nothing here", ("missing",)), ("C", ("c",))]
+    views = [View("A", ("a", "b", "missing"), "m"), View("Nothing here", ("missing",)),
+             View("C", ("c",), "m/s")]
     assert recording.plot_views(["c", "x", "a", "b", "y"], views) == [
-        ("A", ["a", "b"]), ("C", ["c"]), ("x", ["x"]), ("y", ["y"])]
+        *views, View("x", ("x",)), View("y", ("y",))]
 
 
 def _expected_body_paths(model: mujoco.MjModel) -> list[str]:

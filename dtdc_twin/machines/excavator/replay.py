@@ -31,12 +31,7 @@ from dtdc_twin.machines.excavator.plant import ExcavatorPlant
 from dtdc_twin.plant import Plant
 
 #: Units of the scalar hydraulic parameters.
-HYDRAULIC_UNITS = {
-    "pump_flow": "m³/s", "relief_pressure": "Pa", "servo_time_constant": "s",
-    "servo_rate_limit": "1/s", "discharge_coefficient": "1", "metering_area": "m²",
-    "bypass_area": "m²", "bypass_exponent": "1", "oil_density": "kg/m³", "bore": "m",
-    "rod": "m",
-}
+HYDRAULIC_UNITS = {k: v for k, v in HydraulicParams.UNITS.items() if k != "dead_zone"}
 #: How far beyond its stroke range a measured stroke may be (sensor offset, noise) [m].
 STROKE_MARGIN = 0.005
 #: How far the fitted initial strokes may be from their first guess [m]: a measured stroke at

@@ -8,11 +8,12 @@ from pydantic import model_validator
 
 from dtdc_twin.config import (
     ContinuousTDCConfig,
+    Dimensionless,
     DiscreteTDCConfig,
     FirstOrderReferenceConfig,
     KeyedError,
     NaiveTDCConfig,
-    PositiveFloat,
+    PositiveSeconds,
     ScenarioBase,
     Strict,
 )
@@ -21,12 +22,13 @@ from dtdc_twin.signals import Signal
 
 
 class FirstOrderPlantConfig(Strict):
-    """The plant: x0 the initial state, d(t) the disturbance, the RK4 step bound [s]."""
+    """The plant: x0 the initial state [-], d(t) the disturbance [1/s], the RK4 step bound
+    [s]."""
 
     kind: Literal["first_order"]
-    x0: float = 0.0
+    x0: Dimensionless = 0.0
     disturbance: Signal | None = None
-    max_step: PositiveFloat = 5e-3
+    max_step: PositiveSeconds = 5e-3
 
 
 FirstOrderController = Annotated[

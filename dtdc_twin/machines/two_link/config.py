@@ -8,22 +8,32 @@ from pydantic import Field, model_validator
 
 from dtdc_twin.config import (
     DiscreteTDCConfig,
-    FloatOrList,
     KeyedError,
-    NonNegativeFloat,
+    Kilograms,
+    NonNegativeSeconds,
+    Radians,
     ScenarioBase,
     SecondOrderReferenceConfig,
     Strict,
+    Unit,
 )
 from dtdc_twin.plugin_config import ControllerKinds, PluginControllerConfig
 
-PayloadMass = Annotated[float, Field(ge=0.0, le=5000.0)]
+PayloadMass = Annotated[Kilograms, Field(ge=0.0, le=5000.0)]
+
+_Kp = Annotated[float, Unit("N·m/rad")]
+_Ki = Annotated[float, Unit("N·m/(rad·s)")]
+_Kd = Annotated[float, Unit("N·m·s/rad")]
+_PerSecondSquared = Annotated[float, Unit("1/s²")]
+_PerSecond = Annotated[float, Unit("1/s")]
+_Damping = Annotated[float, Unit("N·m·s/rad"), Field(ge=0.0)]
+_Friction = Annotated[float, Unit("N·m"), Field(ge=0.0)]
 
 
 class PayloadChange(Strict):
     """At `time` [s] the payload becomes `mass` [kg] (picked up or dropped)."""
 
-    time: NonNegativeFloat
+    time: NonNegativeSeconds
     mass: PayloadMass
 
 
@@ -36,9 +46,9 @@ class TwoLinkPlantConfig(Strict):
     kind: Literal["two_link_arm"]
     payload_mass: PayloadMass = 0.0
     payload_changes: tuple[PayloadChange, ...] = ()
-    q0: tuple[float, float] | None = None
-    joint_damping: tuple[NonNegativeFloat, NonNegativeFloat] | None = None
-    joint_friction: tuple[NonNegativeFloat, NonNegativeFloat] | None = None
+    q0: tuple[Radians, Radians] | None = None
+    joint_damping: tuple[_Damping, _Damping] | None = None
+    joint_friction: tuple[_Friction, _Friction] | None = None
 
 
 class PIDConfig(Strict):
@@ -47,9 +57,9 @@ class PIDConfig(Strict):
     kp [N·m/rad], ki [N·m/(rad·s)], kd [N·m·s/rad], scalar or per joint."""
 
     kind: Literal["pid"]
-    kp: FloatOrList
-    ki: FloatOrList = 0.0
-    kd: FloatOrList = 0.0
+    kp: _Kp | tuple[_Kp, ...]
+    ki: _Ki | tuple[_Ki, ...] = 0.0
+    kd: _Kd | tuple[_Kd, ...] = 0.0
     gravity_feedforward: bool = True
 
 
@@ -57,8 +67,8 @@ class ComputedTorqueConfig(Strict):
     """Computed torque with the point-mass model, no δ estimate. kp [1/s²], kd [1/s]."""
 
     kind: Literal["computed_torque"]
-    kp: FloatOrList
-    kd: FloatOrList
+    kp: _PerSecondSquared | tuple[_PerSecondSquared, ...]
+    kd: _PerSecond | tuple[_PerSecond, ...]
 
 
 TwoLinkController = Annotated[
