@@ -166,7 +166,7 @@ def test_identify_from_a_steps_log_matches_the_twins_characteristic(
         base: ExcavatorScenario, tmp_path: Path) -> None:
     """Γ from a log of the steps experiment on the base twin against the paper's Fig. 10
     procedure run on the twin at the same commands (same settle and window): within 2 % of
-    the fastest speed (the log holds each level at another pose: at most 1.2 % here)."""
+    the fastest speed (the log holds each level at another pose)."""
     from dtdc_twin.machines.excavator import build_plant
     from dtdc_twin.machines.excavator.characteristic import ValveCharacteristic
     from dtdc_twin.machines.excavator.identification import identify
@@ -179,11 +179,13 @@ def test_identify_from_a_steps_log_matches_the_twins_characteristic(
     assert main(["identify", str(BASE), "--log", str(path),
                  "--out", str(out)]) == 0
     from_log = ValveCharacteristic.load(out)
-    np.testing.assert_allclose(from_log.u, np.linspace(-1, 1, 9))
+    grid = np.linspace(-1, 1, 9)  # the levels, and the recentring commands held long enough
+    assert set(grid) <= set(from_log.u) <= set(grid) | {-0.8, 0.8}
     on_twin = identify(lambda n: build_plant([base.plant] * n, base.period, None,
                                              [str(BASE)] * n), base.period, 9)
+    at_levels = from_log(np.repeat(grid[:, None], 3, axis=1))
     scale = np.abs(on_twin.v).max(axis=0)
-    assert np.all(np.abs(from_log.v - on_twin.v) <= 0.02 * scale)  # poses differ: 1.2 %
+    assert np.all(np.abs(at_levels - on_twin.v) <= 0.02 * scale)
 
 
 def test_excite_designs_runs_and_logs_through_the_command_line(

@@ -8,15 +8,15 @@ and its unit in brackets:
 - excavator: ``u_boom [1]``, ``u_stick [1]``, ``u_bucket [1]``, the PWM commands in
   [−1, 1] sent at t_k and held until t_k+1; ``s_boom [m]``, ``s_stick [m]``,
   ``s_bucket [m]``, the cylinder strokes measured at t_k; optionally ``p_supply [Pa]``, the
-  pump's outlet pressure;
+  pump's outlet pressure, absolute;
 - two-link arm: ``tau1 [N·m]``, ``tau2 [N·m]`` (``N*m`` and ``Nm`` are accepted too), the
   joint torques; ``q1 [rad]``, ``q2 [rad]``, the joint angles;
 - both: optionally ``payload [kg]``, constant over the log (None: unknown, the scenario's or
   the fitted value). Other columns are ignored.
 
 A `.rrd` written by ``dtdc-twin run`` (or ``excite --log``) is read directly: its
-``measured`` and ``control`` series, the supply pressure (bar) of its truth, and the payload
-of the scenario stored in it.
+``measured`` and ``control`` series, the supply pressure of its truth, and the payload of
+the scenario stored in it.
 
 Every problem is a `LogError`: one line naming the file and the column.
 """

@@ -18,7 +18,7 @@ import numpy as np
 from dtdc_twin.calibration.logs import Column, LogSchema, MachineLog
 from dtdc_twin.calibration.replay import KeySpec, Values, Vector
 from dtdc_twin.config import ScenarioBase
-from dtdc_twin.machines.excavator import hydraulic_params, names
+from dtdc_twin.machines.excavator import UNITS, hydraulic_params, names
 from dtdc_twin.machines.excavator.config import ExcavatorScenario
 from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
 from dtdc_twin.machines.excavator.kinematics import (
@@ -29,6 +29,7 @@ from dtdc_twin.machines.excavator.kinematics import (
 from dtdc_twin.machines.excavator.model import build_model
 from dtdc_twin.machines.excavator.plant import ExcavatorPlant
 from dtdc_twin.plant import Plant
+from dtdc_twin.units import factor
 
 #: Units of the scalar hydraulic parameters.
 HYDRAULIC_UNITS = {k: v for k, v in HydraulicParams.UNITS.items() if k != "dead_zone"}
@@ -81,6 +82,7 @@ class ExcavatorReplay:
 
     def schema(self, base: ScenarioBase) -> LogSchema:
         strokes = self.geometry.stroke_range
+        supply = ExcavatorPlant.truth_groups["pressure"].index("supply")
         what = f"the stroke range of the twin's cylinder ±{STROKE_MARGIN * 1e3:g} mm"
         return LogSchema(
             machine=self.kind,
@@ -88,10 +90,10 @@ class ExcavatorReplay:
                          for c in names.HINGES),
             outputs=tuple(Column(f"s_{c}", "m", lo - STROKE_MARGIN, hi + STROKE_MARGIN, what)
                           for c, (lo, hi) in zip(names.HINGES, strokes, strict=True)),
-            pressure=Column("p_supply", "Pa", -1e5, 1e8, "-1 … 1000 bar"),
+            pressure=Column("p_supply", "Pa", 0.0, 1e8, "0 … 1000 bar absolute"),
             payload=Column("payload", "kg", 0.0, 2.0, "the excavator's payload range"),
-            pressure_truth=("truth/pressure",
-                            ExcavatorPlant.truth_groups["pressure"].index("supply"), 1e5))
+            pressure_truth=("truth/pressure", supply, factor(UNITS.truth["pressure"][supply],
+                                                             "Pa")))
 
     def values(self, base: ScenarioBase, source: str) -> dict[str, float | tuple[float, ...]]:
         assert isinstance(base, ExcavatorScenario)
