@@ -13,11 +13,11 @@ Two designs, each starting and ending with the valves closed for `REST` seconds:
 - ``prbs``: a random valve at a time holding a random level in ±[0.3, 1] for a random
   0.1–0.5 s (towards mid-stroke once its cylinder is beyond a quarter of its range from the
   middle): irregular switching, levels and order, no settling. A different experiment from
-  ``steps``, for hold-out validation. One valve at a time: with several valves open and an
-  overrunning load (the boom lowering: supply pressure 0, anti-cavitation make-up) the
-  twin's circuit chatters (cylinder speeds alternating by ±0.3 m/s from sample to sample)
-  and its trajectory changes by millimetres for a 1e-12 rad change of the initial pose, so
-  that no replay can follow it.
+  ``steps``, for hold-out validation. One valve at a time: with several valves open at
+  once the twin's trajectory is not a continuous function of its initial state (with a
+  supply pressure near tank's and an overrunning cylinder, a 1e-12 rad change of the
+  initial pose grew to 8–15 mm within 6 s for 2 of 3 such random sequences), so that no
+  replay could follow a log of it.
 
 The plan is made on the base scenario's twin (one per payload asked), sample by sample; the
 result lists, per parameter of the hydraulic truth model, the RMS stroke change a +1 %

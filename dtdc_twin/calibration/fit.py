@@ -424,7 +424,7 @@ def calibrate(machine: Machine, base: ScenarioBase, source: str, logs: Sequence[
     theta, predictions = theta0.copy(), before
     intervals = np.full(k, np.nan)
     correlation = np.zeros((0, 0))
-    for _ in range(3):
+    for _ in range(k):  # each pass that does not end it flags one more parameter
         free = [i not in flagged for i in range(k)]
         if not any(free):
             break
