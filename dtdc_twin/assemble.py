@@ -104,7 +104,8 @@ def judge(scenario: ScenarioBase, spec: MachineSpec, source: str) -> Judge:
     bounds = {key: error_bound(getattr(metrics, key), spec.units.tracked, f"metrics.{key}",
                                source)
               for key in ("max_abs_error", "tolerance")}
-    return Judge(bounds["max_abs_error"], bounds["tolerance"], metrics.final_window)
+    return Judge(bounds["max_abs_error"], bounds["tolerance"], metrics.final_window,
+                 metrics.transient)
 
 
 def error_bound(bound: float | Mapping[str, float | str], units: Mapping[str, str],

@@ -1,50 +1,118 @@
-"""The `dtdc-twin` command line: run, check and sweep scenarios headless."""
+"""The `dtdc-twin` command line: run, check and sweep scenarios headless.
+
+Every command runs in one `output.transaction`: its outputs are checked before any work and
+renamed into place together at its end, so a command that fails replaces none of them. Bad
+input is one line on stderr and exit code 2. Heavy modules (rerun, matplotlib) are imported
+only by the commands that write recordings or figures.
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
 import os
 import sys
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from dtdc_twin import __version__
-from dtdc_twin.errors import DtdcError, OutputError
-from dtdc_twin.output import check_writable
+from dtdc_twin.errors import DtdcError, OutputError, ScenarioError, quiet_numerics
+from dtdc_twin.output import check_writable, transaction
 
 EXIT_USAGE = 2
+#: Longest error line [characters].
+MAX_ERROR = 1000
+#: Bounds of `identify`'s experiment: points on [-1, 1], settle and window times [s].
+MAX_POINTS = 201
+MAX_IDENTIFY_TIME = 10.0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    os.environ.setdefault("RUST_LOG", "off")  # Rerun's own log lines: the error is ours
+    quiet_numerics()
     try:
-        return int(args.command(args))
+        with transaction():
+            try:
+                return int(args.command(args))
+            except BrokenPipeError:  # e.g. `dtdc-twin run … | head`: the reader left, the
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # outputs
+                return 0  # are complete and kept
     except DtdcError as exc:
-        print(f"dtdc-twin: error: {exc}", file=sys.stderr)
+        print(f"dtdc-twin: error: {_one_line(str(exc))}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("dtdc-twin: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # e.g. `dtdc-twin run … | head`: the reader left
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
+
+
+def _one_line(text: str) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= MAX_ERROR else text[: MAX_ERROR - 1] + "…"
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line too (argparse prints the usage block first)."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"dtdc-twin: error: {self.prog}: {_one_line(message)} (see {self.prog} --help)",
+              file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Help that shows each option's default, where it has a meaningful one."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        meaningless = action.default is None or action.default is False or action.default in (
+            [], argparse.SUPPRESS)
+        if "%(default)" not in text and "default" not in text and not meaningless \
+                and action.option_strings:
+            text += " (default: %(default)s)"
+        return text
+
+
+def _strict_json(value: Any) -> Any:
+    """`value` with every non-finite float as None: strict JSON (the rows' status says
+    why a figure is missing)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _strict_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict_json(v) for v in value]
+    return value
+
+
+def _print_json(value: Any) -> None:
+    print(json.dumps(_strict_json(value), indent=2, allow_nan=False))
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="dtdc-twin", description="Digital twin of a hydraulic excavator arm under "
-        "discrete-time Time Delay Control: run scenarios headless, record them to Rerun.")
+        "discrete-time Time Delay Control: run scenarios headless, record them to Rerun.",
+        formatter_class=_HelpFormatter)
     parser.add_argument("--version", action="version", version=f"dtdc_twin {__version__}")
-    sub = parser.add_subparsers(required=True, metavar="COMMAND")
-    overrides = argparse.ArgumentParser(add_help=False)
+    commands = parser.add_subparsers(required=True, metavar="COMMAND")
+
+    def command(name: str, text: str, *parents: _Parser
+                ) -> argparse.ArgumentParser:
+        return commands.add_parser(name, parents=list(parents), help=text, description=text,
+                                   formatter_class=_HelpFormatter)
+
+    scenario_help = "the scenario YAML file"
+    overrides = _Parser(add_help=False)
     overrides.add_argument("--set", dest="overrides", action="append", default=[],
                            metavar="KEY=VALUE",
                            help="override a scenario key, e.g. --set period=0.02 (repeatable)")
 
-    p = sub.add_parser("run", parents=[overrides], help="run one scenario")
-    p.add_argument("scenario", type=Path)
+    p = command("run", "run one scenario", overrides)
+    p.add_argument("scenario", type=Path, help=scenario_help)
     p.add_argument("--out", type=Path,
                    help="the .rrd recording to write (default: runs/<name>.rrd)")
     p.add_argument("--no-record", action="store_true", help="write no recording")
@@ -54,29 +122,33 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(command=_run)
 
-    p = sub.add_parser("compare", parents=[overrides],
-                       help="run several scenarios, print one table, plot them side by side")
-    p.add_argument("scenarios", type=Path, nargs="+")
+    p = command("compare", "run several scenarios, print one table, plot them side by side",
+                overrides)
+    p.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
     p.add_argument("--png", type=Path, help="write the side-by-side PNG figure")
     p.add_argument("--json", action="store_true", help="print the summaries as JSON")
     p.set_defaults(command=_compare)
 
-    p = sub.add_parser("identify", parents=[overrides],
-                       help="identify the excavator's valve characteristics (paper Fig. 10)")
+    p = command("identify", "identify the excavator's valve characteristics (paper Fig. 10)",
+                overrides)
     p.add_argument("scenario", type=Path, help="an excavator scenario: its plant and period")
-    p.add_argument("--out", type=Path, required=True, help="the characteristic table (.csv)")
+    p.add_argument("--out", type=Path,
+                   help="the characteristic table (.csv) (default: runs/<name>_characteristic"
+                   ".csv)")
     p.add_argument("--png", type=Path, help="also plot it")
     p.add_argument("--log", type=Path, nargs="+", metavar="LOG",
                    help="identify from these logs' held commands (e.g. of `excite --design "
                    "steps`) instead of the twin")
-    p.add_argument("--points", type=int, default=41, help="commands on [-1, 1] (odd)")
-    p.add_argument("--settle", type=float, default=0.3, help="settling time [s]")
-    p.add_argument("--window", type=float, default=0.1, help="averaging window [s]")
+    p.add_argument("--points", type=int, default=41,
+                   help=f"commands on [-1, 1] (odd, 3 … {MAX_POINTS})")
+    p.add_argument("--settle", type=float, default=0.3,
+                   help=f"settling time [s] (0 … {MAX_IDENTIFY_TIME:g})")
+    p.add_argument("--window", type=float, default=0.1,
+                   help=f"averaging window [s] (a period … {MAX_IDENTIFY_TIME:g})")
     p.set_defaults(command=_identify)
 
-    p = sub.add_parser("excite", parents=[overrides],
-                       help="design an excitation experiment for the excavator, or run one "
-                       "on the twin and log it")
+    p = command("excite", "design an excitation experiment for the excavator, or run one on "
+                "the twin and log it", overrides)
     p.add_argument("scenario", type=Path, help="an excavator scenario: the twin to design on "
                    "(or to run on, with --log)")
     p.add_argument("--out", type=Path, help="write the designed experiment (.yaml)")
@@ -84,7 +156,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="an experiment written by --out, instead of designing one")
     p.add_argument("--log", type=Path, help="run the experiment on the scenario's twin and "
                    "write its log (.csv, .parquet or .rrd; one per payload: _<m>kg added)")
-    p.add_argument("--design", default="steps", help="steps (default) or prbs")
+    p.add_argument("--design", default="steps", help="steps or prbs")
     p.add_argument("--payloads", default=None,
                    help="comma-separated payloads [kg] (default: the scenario's)")
     p.add_argument("--levels", type=int, default=10, help="steps: levels per sign")
@@ -95,8 +167,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="stroke sensor noise σ [mm] for judging excitation")
     p.set_defaults(command=_excite)
 
-    p = sub.add_parser("calibrate", parents=[overrides],
-                       help="fit the twin's parameters to logs of a machine")
+    p = command("calibrate", "fit the twin's parameters to logs of a machine", overrides)
     p.add_argument("scenario", type=Path, help="the base scenario (excavator or two-link)")
     p.add_argument("logs", type=Path, nargs="+", metavar="LOG",
                    help="logs to fit (.csv, .parquet, .rrd)")
@@ -113,31 +184,30 @@ def _parser() -> argparse.ArgumentParser:
                    "mrad of angle] (default 0.05)")
     p.add_argument("--pressure-weight", type=float, default=0.0,
                    help="fit a logged supply pressure too, with this weight [mm per bar]: "
-                   "the stroke noise over the pressure noise (default 0: strokes only)")
-    p.add_argument("--max-iterations", type=int, default=40)
+                   "the stroke noise over the pressure noise (0: strokes only)")
+    p.add_argument("--max-iterations", type=int, default=40, help="of the optimizer")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(command=_calibrate)
 
-    p = sub.add_parser("export", help="write a recording's time series as one table")
+    p = command("export", "write a recording's time series as one table")
     p.add_argument("recording", type=Path, help="a run's .rrd recording")
     p.add_argument("--out", type=Path, required=True,
                    help="the table: .parquet or .csv (columns sim_time [s], "
                    "<series>/<channel>)")
     p.set_defaults(command=_export)
 
-    p = sub.add_parser("report", help="regenerate every reproduced paper figure and its numbers")
+    p = command("report", "regenerate every reproduced paper figure and its numbers")
     p.add_argument("--out", type=Path, default=Path("docs/figures"),
                    help="folder for the PNGs and report.md (default: docs/figures)")
     p.set_defaults(command=_report)
 
-    p = sub.add_parser("check", parents=[overrides], help="validate scenarios without running")
-    p.add_argument("scenarios", type=Path, nargs="+")
+    p = command("check", "validate scenarios without running", overrides)
+    p.add_argument("scenarios", type=Path, nargs="+", help="scenario YAML files")
     p.set_defaults(command=_check)
 
-    p = sub.add_parser("robustness", parents=[overrides],
-                       help="run a scenario's controller at several payloads, check bounds "
-                       "(exit 1 if one is exceeded)")
-    p.add_argument("scenario", type=Path)
+    p = command("robustness", "run a scenario's controller at several payloads, check bounds "
+                "(exit 1 if one is exceeded)", overrides)
+    p.add_argument("scenario", type=Path, help=scenario_help)
     p.add_argument("--payloads", metavar="M1,M2,...",
                    help="payload masses [kg] (default: the machine's, e.g. 0,100,300,600,1000 "
                    "for the arm)")
@@ -148,9 +218,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(command=_robustness)
 
-    p = sub.add_parser("sweep", parents=[overrides],
-                       help="run a scenario over a grid of keys and Monte-Carlo samples")
-    p.add_argument("scenario", type=Path)
+    p = command("sweep", "run a scenario over a grid of keys and Monte-Carlo samples",
+                overrides)
+    p.add_argument("scenario", type=Path, help=scenario_help)
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="a key and its values (repeatable)")
     p.add_argument("--samples", type=int, default=0,
@@ -177,7 +247,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from dtdc_twin import recording, scenario
+    from dtdc_twin import scenario
     from dtdc_twin.assemble import assemble, spec_of
     from dtdc_twin.metrics import summarize
     from dtdc_twin.simulation import run
@@ -192,13 +262,20 @@ def _run(args: argparse.Namespace) -> int:
             os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise DtdcError("--spawn: no display to open the Rerun viewer on (DISPLAY is not "
                         "set); write a file with --out and open it with `rerun FILE`")
+    if args.spawn:  # a viewer that cannot start fails the command before it runs
+        from dtdc_twin.recording import start_viewer
+
+        start_viewer()
     simulation = assemble(sc, source)
     recorded = out is not None or args.spawn
-    trajectory = run(simulation, poses=recorded)
+    with _sample_progress(simulation.n_samples) as progress:
+        trajectory = run(simulation, poses=recorded, progress=progress)
     spec = spec_of(sc)
     summary = summarize(trajectory, sc.metrics, spec)
     views = spec.views
     if recorded:
+        from dtdc_twin import recording
+
         content = recording.RecordingContent(
             sc.name, scenario.dump(sc), summary.as_dict(), units=summary.units, views=views,
             model=simulation.plant.model)
@@ -207,9 +284,8 @@ def _run(args: argparse.Namespace) -> int:
         from dtdc_twin.plots import plot_runs
         plot_runs([(sc.name, trajectory)], args.png, views)
     if args.json:
-        print(json.dumps({"scenario": sc.name, **summary.as_dict(),
-                          "units": dict(summary.units),
-                          "recording": str(out) if out else None}, indent=2))
+        _print_json({"scenario": sc.name, **summary.as_dict(), "units": dict(summary.units),
+                     "recording": str(out) if out else None})
     else:
         print(_summary_table(summary, title=f"{sc.name}: {sc.controller.kind} on "
                              f"{sc.plant.kind}, T = {sc.period:g} s"))
@@ -236,8 +312,8 @@ def _compare(args: argparse.Namespace) -> int:
         from dtdc_twin.plots import plot_runs
         plot_runs([(name, tr) for name, tr, _ in runs], args.png, spec_of(loaded[0]).views)
     if args.json:
-        print(json.dumps([{"scenario": sc.name, **s.as_dict(), "units": dict(s.units)}
-                          for sc, s in zip(loaded, summaries, strict=True)], indent=2))
+        _print_json([{"scenario": sc.name, **s.as_dict(), "units": dict(s.units)}
+                     for sc, s in zip(loaded, summaries, strict=True)])
     else:
         units = {k: u for s in summaries for k, u in s.units.items()}
         columns = ["scenario", "status", *_headline_columns([spec_of(sc) for sc in loaded])]
@@ -250,7 +326,6 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _identify(args: argparse.Namespace) -> int:
     from dtdc_twin import scenario
-    from dtdc_twin.errors import ScenarioError
     from dtdc_twin.machines.excavator import build_plant
     from dtdc_twin.machines.excavator.config import ExcavatorScenario
     from dtdc_twin.machines.excavator.identification import identify
@@ -263,11 +338,16 @@ def _identify(args: argparse.Namespace) -> int:
     config = sc.plant
     if args.log:
         return _identify_from_logs(args, sc, source)
-    if args.points < 3 or args.points % 2 == 0:
-        raise ScenarioError("--points", "", f"must be odd and >= 3, got {args.points}")
-    for name in ("settle", "window"):
-        if not getattr(args, name) > 0:
-            raise ScenarioError(f"--{name}", "", f"must be > 0 s, got {getattr(args, name)}")
+    if not 3 <= args.points <= MAX_POINTS or args.points % 2 == 0:
+        raise ScenarioError("--points", "", f"must be odd, 3 … {MAX_POINTS}, got "
+                            f"{args.points}")
+    if not 0 <= args.settle <= MAX_IDENTIFY_TIME:
+        raise ScenarioError("--settle", "", f"must be 0 … {MAX_IDENTIFY_TIME:g} s, got "
+                            f"{args.settle:g}")
+    if not sc.period <= args.window <= MAX_IDENTIFY_TIME:
+        raise ScenarioError("--window", "", f"must be at least a period ({sc.period:g} s) "
+                            f"and at most {MAX_IDENTIFY_TIME:g} s, got {args.window:g}")
+    args.out = args.out or Path("runs") / f"{sc.name}_characteristic.csv"
     check_writable(args.out, ".csv", "--out")
     if args.png is not None:
         check_writable(args.png, ".png", "--png")
@@ -284,9 +364,13 @@ def _identify_from_logs(args: argparse.Namespace, sc: Any, source: str) -> int:
     from dtdc_twin.calibration.replay import machine_for
     from dtdc_twin.machines.excavator.identification import identify_from_logs
 
-    for name in ("settle", "window"):
-        if not getattr(args, name) > 0:
-            raise OutputError(f"--{name}: must be > 0 s, got {getattr(args, name)}")
+    if not 0 <= args.settle <= MAX_IDENTIFY_TIME:
+        raise ScenarioError("--settle", "", f"must be 0 … {MAX_IDENTIFY_TIME:g} s, got "
+                            f"{args.settle:g}")
+    if not 0 < args.window <= MAX_IDENTIFY_TIME:
+        raise ScenarioError("--window", "", f"must be above 0 and at most "
+                            f"{MAX_IDENTIFY_TIME:g} s, got {args.window:g}")
+    args.out = args.out or Path("runs") / f"{sc.name}_characteristic.csv"
     check_writable(args.out, ".csv", "--out")
     if args.png is not None:
         check_writable(args.png, ".png", "--png")
@@ -448,8 +532,8 @@ def _calibrate(args: argparse.Namespace) -> int:
     report.plot(result, report_path, f"{sc.name}: calibration on "
                 + ", ".join(p.name for p in args.logs))
     if args.json:
-        print(json.dumps({**report.as_dict(result), "scenario": str(args.out),
-                          "report": str(report_path)}, indent=2))
+        _print_json({**report.as_dict(result), "scenario": str(args.out),
+                     "report": str(report_path)})
     else:
         print(text)
         print(f"calibrated scenario: {args.out}\nreport: {report_path}")
@@ -465,11 +549,19 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    import time
+
     from dtdc_twin.report import generate
 
-    if args.out.exists() and not args.out.is_dir():
-        raise OutputError(f"--out {args.out}: not a folder")
-    page = generate(args.out, lambda title: print(f"  {title}", file=sys.stderr, flush=True))
+    check_writable(args.out, None, "--out")
+    start = time.perf_counter()
+
+    def progress(title: str) -> None:
+        if sys.stderr.isatty():
+            print(f"[{time.perf_counter() - start:6.1f} s] {title}", file=sys.stderr,
+                  flush=True)
+
+    page = generate(args.out, progress)
     print(f"report: {page}")
     return 0
 
@@ -493,14 +585,16 @@ def _robustness(args: argparse.Namespace) -> int:
     payloads = None if args.payloads is None else robustness.parse_payloads(args.payloads)
     result = robustness.check(sc, str(args.scenario), payloads,
                               robustness.parse_bounds(args.bounds))
-    print(json.dumps(result.as_dict(), indent=2) if args.json else result.table())
+    if args.json:
+        _print_json(result.as_dict())
+    else:
+        print(result.table())
     return 0 if result.passed else 1
 
 
 def _sweep(args: argparse.Namespace) -> int:
     from dtdc_twin import scenario
     from dtdc_twin.assemble import spec_of
-    from dtdc_twin.errors import ScenarioError
     from dtdc_twin.metrics import figure_units
     from dtdc_twin.sweep import RESULTS, parse_grid, parse_uncertain, sweep, units_of, write_csv
 
@@ -532,7 +626,7 @@ def _sweep(args: argparse.Namespace) -> int:
         if path is not None:
             _sweep_plot(rows, grid, args.metric, path, title, units)
     if args.json:
-        print(json.dumps({"units": units, "rows": rows}, indent=2))
+        _print_json({"units": units, "rows": rows})
     else:
         print(_sweep_table(rows, grid, args.metric, f"{sc.name}: sweep of "
                            f"{', '.join(grid) or 'its uncertainty'}", spec, units))
@@ -542,7 +636,6 @@ def _sweep(args: argparse.Namespace) -> int:
 def _check_metric_name(metric: str, figures: Iterable[str]) -> None:
     """`metric` is a figure of this machine's runs (`dtdc_twin.metrics.figure_units`):
     checked up front."""
-    from dtdc_twin.errors import ScenarioError
 
     allowed = list(figures)
     if metric not in allowed:
@@ -556,8 +649,8 @@ def _check_sweep_outputs(args: argparse.Namespace) -> None:
 
     if args.record and args.out is None:
         raise OutputError("--record: needs --out DIR")
-    if args.out is not None and args.out.exists() and not args.out.is_dir():
-        raise OutputError(f"--out {args.out}: not a directory")
+    if args.out is not None:
+        check_writable(args.out, None, "--out")
     outputs = [(args.csv, ".csv", "--csv"), (args.png, ".png", "--png")]
     if args.out is not None:
         outputs += [(args.out / RESULTS, ".csv", "--out"),
@@ -569,8 +662,9 @@ def _check_sweep_outputs(args: argparse.Namespace) -> None:
 
 def _sweep_plot(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metric: str,
                 path: Path, title: str, units: dict[str, str]) -> None:
-    """A heat map of `metric` over two numeric grid keys, else lines of it against the first
-    numeric key, one per value of the next key; the mean over the runs at each point."""
+    """A heat map of `metric` over two numeric grid keys (the mean over the runs at each
+    point), else lines of it against the first numeric key, one per value of the next key
+    (the mean and the spread of the runs at each point)."""
     from dtdc_twin.plots import plot_heatmap, plot_sweep
     from dtdc_twin.sweep import aggregate
 
@@ -584,11 +678,11 @@ def _sweep_plot(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metr
     keys = numeric if heat_map else [numeric[0], *([group] if group else [])]
     points = aggregate(rows, keys, metric)
     if len(points) < len(rows):
-        title += " (mean over the runs at each point)"
+        title += " (mean over the runs at each point)" if heat_map else " (mean and spread)"
     if heat_map:
         plot_heatmap(points, keys[0], keys[1], metric, path, title, units)
     else:
-        plot_sweep(points, keys[0], metric, group, path, title, units)
+        plot_sweep(rows, keys[0], metric, group, path, title, units)
 
 
 def _sweep_table(rows: Sequence[dict[str, Any]], grid: dict[str, list[Any]], metric: str,
@@ -612,14 +706,28 @@ def _headline_columns(specs: Sequence[Any]) -> list[str]:
                                *(m for s in specs for m in s.metric_units)]))
 
 
+@contextlib.contextmanager
+def _sample_progress(total: int) -> Iterator[Callable[[int], None] | None]:
+    """A progress bar of a run's samples on stderr when it is a terminal (shown once the
+    run has taken a second), else nothing."""
+    if not sys.stderr.isatty():
+        yield None
+        return
+    from tqdm import tqdm
+
+    with tqdm(total=total, unit="sample", file=sys.stderr, dynamic_ncols=True, delay=1.0,
+              leave=False) as bar:
+        yield lambda k: bar.update(k - bar.n)
+
+
 def _progress(rows: Iterator[dict[str, Any]], total: int) -> Iterator[dict[str, Any]]:
-    """The finished rows, with a progress bar and an ETA on stderr."""
+    """The finished rows, with a progress bar and an ETA on stderr when it is a terminal."""
     from tqdm import tqdm
 
     if not total:
         print("dtdc-twin: nothing to run, every run is in the results already", file=sys.stderr)
     with tqdm(total=total, unit="run", file=sys.stderr, dynamic_ncols=True,
-              disable=not total) as bar:
+              disable=not total or not sys.stderr.isatty()) as bar:
         for row in rows:
             bar.set_postfix_str(str(row.get("status"))[:40], refresh=False)
             bar.update()

@@ -11,9 +11,12 @@ from typing import Annotated, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, model_validator
 
 from dtdc_twin.units import Hertz, NonNegativeSeconds, Seconds
+
+#: A number: an int or a float, never a bool nor a string.
+Real = Annotated[float, Strict()]
 
 
 class _Signal(BaseModel):
@@ -32,7 +35,7 @@ class Constant(_Signal):
     """s(t) = value."""
 
     kind: Literal["constant"]
-    value: float
+    value: Real
 
     def __call__(self, t: ArrayLike) -> NDArray[np.float64]:
         return np.full(np.shape(t), self.value, dtype=float)
@@ -43,8 +46,8 @@ class Step(_Signal):
 
     kind: Literal["step"]
     time: NonNegativeSeconds = 0.0
-    initial: float = 0.0
-    final: float
+    initial: Real = 0.0
+    final: Real
 
     def __call__(self, t: ArrayLike) -> NDArray[np.float64]:
         return np.where(np.asarray(t, dtype=float) >= self.time, self.final, self.initial)
@@ -59,8 +62,8 @@ class Ramp(_Signal):
     kind: Literal["ramp"]
     start: NonNegativeSeconds
     end: Seconds
-    initial: float = 0.0
-    final: float
+    initial: Real = 0.0
+    final: Real
 
     @model_validator(mode="after")
     def _ordered(self) -> Ramp:
@@ -82,7 +85,7 @@ class Piecewise(_Signal):
 
     kind: Literal["piecewise"]
     times: tuple[Seconds, ...] = Field(min_length=1)
-    values: tuple[float, ...] = Field(min_length=1)
+    values: tuple[Real, ...] = Field(min_length=1)
     interpolation: Literal["linear", "hold"] = "linear"
 
     @model_validator(mode="after")
@@ -109,9 +112,9 @@ class Sine(_Signal):
     """s(t) = offset + amplitude·sin(2π·frequency·(t − start)) for t ≥ start, else offset."""
 
     kind: Literal["sine"]
-    amplitude: float
+    amplitude: Real
     frequency: Hertz
-    offset: float = 0.0
+    offset: Real = 0.0
     start: NonNegativeSeconds = 0.0
 
     def __call__(self, t: ArrayLike) -> NDArray[np.float64]:

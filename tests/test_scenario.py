@@ -96,7 +96,7 @@ def test_errors_found_at_assembly_name_the_override() -> None:
 def test_continuous_delay_must_be_a_multiple_of_the_period() -> None:
     with pytest.raises(ScenarioError, match=r"controller\.delay: must be an integer multiple "
                        r"\(>= 2\) of period: delay 0\.05 s, period 0\.03 s"):
-        scenario.load(FIRST_ORDER / "fig1_continuous_tdc.yaml", ["period=0.03"])
+        scenario.load(FIRST_ORDER / "fig1_continuous_tdc.yaml", ["period=0.03", "duration=3"])
 
 
 def test_missing_key_and_yaml_syntax(tmp_path: Path) -> None:

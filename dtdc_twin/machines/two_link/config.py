@@ -8,6 +8,7 @@ from pydantic import Field, model_validator
 
 from dtdc_twin.config import (
     DiscreteTDCConfig,
+    Flag,
     KeyedError,
     Kilograms,
     NonNegativeSeconds,
@@ -60,7 +61,7 @@ class PIDConfig(Strict):
     kp: _Kp | tuple[_Kp, ...]
     ki: _Ki | tuple[_Ki, ...] = 0.0
     kd: _Kd | tuple[_Kd, ...] = 0.0
-    gravity_feedforward: bool = True
+    gravity_feedforward: Flag = True
 
 
 class ComputedTorqueConfig(Strict):
