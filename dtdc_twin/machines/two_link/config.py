@@ -27,6 +27,8 @@ _Ki = Annotated[float, Unit("N·m/(rad·s)")]
 _Kd = Annotated[float, Unit("N·m·s/rad")]
 _PerSecondSquared = Annotated[float, Unit("1/s²")]
 _PerSecond = Annotated[float, Unit("1/s")]
+_Damping = Annotated[float, Unit("N·m·s/rad"), Field(ge=0.0)]
+_Friction = Annotated[float, Unit("N·m"), Field(ge=0.0)]
 
 
 class PayloadChange(Strict):
@@ -38,12 +40,16 @@ class PayloadChange(Strict):
 
 class TwoLinkPlantConfig(Strict):
     """The two-link heavy arm in MuJoCo (`models/two_link_arm`): payload [kg] at the stick
-    tip, its changes during the run, initial joint angles [rad] (None: the `home` keyframe)."""
+    tip, its changes during the run, initial joint angles [rad] (None: the `home` keyframe),
+    joint viscous damping [N·m·s/rad] and Coulomb friction [N·m] per joint (boom, stick;
+    None: the MJCF's values, e.g. calibrated ones from `dtdc-twin calibrate`)."""
 
     kind: Literal["two_link_arm"]
     payload_mass: PayloadMass = 0.0
     payload_changes: tuple[PayloadChange, ...] = ()
     q0: tuple[Radians, Radians] | None = None
+    joint_damping: tuple[_Damping, _Damping] | None = None
+    joint_friction: tuple[_Friction, _Friction] | None = None
 
 
 class PIDConfig(Strict):
