@@ -236,8 +236,8 @@ class _Joystick(_Loop):
         return self.joystick.step(y, r)[0]
 
 
-def monte_carlo(name: str, keys: dict[str, tuple[Any, Any]], runs: int,
-                per_run: int) -> None:
+def monte_carlo(name: str, keys: dict[str, tuple[Any, Any]], runs: int, per_run: int,
+                repeat: int) -> None:
     """Section 3 for one scenario: throughput of batches against the per-run loop, and the
     batch's cost per simulated sample against bare batched stepping."""
     path = SCENARIOS_DIR / name
@@ -259,9 +259,9 @@ def monte_carlo(name: str, keys: dict[str, tuple[Any, Any]], runs: int,
             f"{per_run}), batched {batched * 1e3:6.2f} ms/run: throughput x{alone / batched:5.1f}")
     simulation = assemble(scenarios[:min(runs, 256)], ["bench"] * min(runs, 256))
     if simulation.plant.model is not None:
-        loop = best(lambda: run_batch(simulation), 1) / simulation.n
+        loop = best(lambda: run_batch(simulation), repeat) / simulation.n
         ctrl = held_control(simulation, trajectories[0])
-        bare = bare_batch(simulation, samples, ctrl, 1) / simulation.n
+        bare = bare_batch(simulation, samples, ctrl, repeat) / simulation.n
         line += (f"; batch {loop / samples * 1e6:6.1f} us per simulated sample vs bare "
                  f"batched stepping {bare / samples * 1e6:6.1f}: x{loop / bare:4.2f}")
     print(line + f" ({threads(simulation.n)} threads)", flush=True)
@@ -296,7 +296,7 @@ def main() -> None:
         print(f"{label:<38} {one:8.1f} | {many:6.2f}")
     print("\n3. Monte-Carlo batches")
     for name, keys in MONTE_CARLO.items():
-        monte_carlo(name, keys, args.runs, min(args.per_run, args.runs))
+        monte_carlo(name, keys, args.runs, min(args.per_run, args.runs), args.repeat)
     print("\n4. sweeps")
     sweep_speedup(max(1, args.repeat - 1))
 
