@@ -65,9 +65,9 @@ class FirstOrderPlant:
         self._piece = (0.0, 0.0)
         self._x, self._y = self.x0.copy(), self.x0.copy()  # state, filtered sensor output
 
-    def _rhs(self, t: float, x: NDArray[np.float64], y: NDArray[np.float64],
+    def _rhs(self, d: float, x: NDArray[np.float64], y: NDArray[np.float64],
              u: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64] | float]:
-        d = float(self.disturbance(min(max(t, self._piece[0]), self._piece[1])))
+        """(ẋ, ẏ) at the disturbance value d."""
         tau = self.filter_time_constant
         return np.cos(x) + u + d, 0.0 if tau is None else (x - y) / tau
 
@@ -83,12 +83,16 @@ class FirstOrderPlant:
             self._piece = (a + margin, b - margin)
             steps = max(1, math.ceil((b - a) / self.max_step - 1e-9))
             h = (b - a) / steps
+            # d at every RK4 stage of the piece at once: t_i, t_i + h/2, t_i + h
+            stages = a + h * (np.arange(steps)[:, None] + np.array([0.0, 0.5, 1.0]))
+            d = np.broadcast_to(np.asarray(self.disturbance(
+                np.clip(stages, *self._piece)), dtype=float), stages.shape).tolist()
             for i in range(steps):
-                t = a + i * h
-                k1 = self._rhs(t, x, y, u0)
-                k2 = self._rhs(t + h / 2, x + h / 2 * k1[0], y + h / 2 * k1[1], u0)
-                k3 = self._rhs(t + h / 2, x + h / 2 * k2[0], y + h / 2 * k2[1], u0)
-                k4 = self._rhs(t + h, x + h * k3[0], y + h * k3[1], u0)
+                d0, d_half, d1 = d[i]
+                k1 = self._rhs(d0, x, y, u0)
+                k2 = self._rhs(d_half, x + h / 2 * k1[0], y + h / 2 * k1[1], u0)
+                k3 = self._rhs(d_half, x + h / 2 * k2[0], y + h / 2 * k2[1], u0)
+                k4 = self._rhs(d1, x + h * k3[0], y + h * k3[1], u0)
                 x = x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
                 y = y + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
         self._x = np.where(active, x, self._x)
