@@ -78,18 +78,18 @@ def _locate(loc: Sequence[Any], raw: Any, root: type[BaseModel]
     return path, holder
 
 
-def _members(annotation: Any) -> list[Any]:
+def members(annotation: Any) -> list[Any]:
     """The alternatives of a (possibly Annotated, Optional) union annotation."""
     if get_origin(annotation) is Annotated:
-        return _members(get_args(annotation)[0])
+        return members(get_args(annotation)[0])
     if get_origin(annotation) in (Union, UnionType):
-        return [m for a in get_args(annotation) for m in _members(a)]
+        return [m for a in get_args(annotation) for m in members(a)]
     return [annotation]
 
 
 def _model_of(annotation: Any, node: Mapping[str, Any]) -> type[BaseModel] | None:
     """The model class among `annotation`'s alternatives that validates `node`."""
-    models = [m for m in _members(annotation) if isinstance(m, type) and issubclass(m, BaseModel)]
+    models = [m for m in members(annotation) if isinstance(m, type) and issubclass(m, BaseModel)]
     if len(models) == 1:
         return models[0]
     for model in models:
@@ -100,7 +100,7 @@ def _model_of(annotation: Any, node: Mapping[str, Any]) -> type[BaseModel] | Non
 
 
 def _mapping_value(annotation: Any) -> Any:
-    for member in _members(annotation):
+    for member in members(annotation):
         if get_origin(member) is dict:
             return get_args(member)[1]
     return Any

@@ -15,6 +15,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
 from dtdc_twin.errors import DtdcError, quiet_numerics
+from dtdc_twin.output import process_alive
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -87,19 +88,9 @@ def _exit_with(parent: int) -> None:
     if fd is not None:
         select.select([fd], [], [])
     else:
-        while _alive(parent):
+        while process_alive(parent):
             time.sleep(0.5)
     os._exit(1)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _terminate(pool: ProcessPoolExecutor) -> None:

@@ -139,7 +139,7 @@ def remove_stale_temporaries(final: Path) -> None:
         if not (name.startswith(prefix) and name.endswith(".tmp")):
             continue
         pid = name[len(prefix):-len(".tmp")].split(".")[0]
-        if pid.isdigit() and not _alive(int(pid)):
+        if pid.isdigit() and not process_alive(int(pid)):
             with contextlib.suppress(OSError):
                 (final.parent / name).unlink()
 
@@ -148,7 +148,8 @@ def _temporary_name(name: str) -> str:
     return f".{name}.{os.getpid()}.{next(_counter)}.tmp"
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process `pid` exists (this process always does)."""
     if pid == os.getpid():
         return True
     try:

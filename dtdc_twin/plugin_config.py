@@ -11,8 +11,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from types import UnionType
-from typing import Annotated, Any, Union, get_args, get_origin
+from typing import Annotated, Any, Union, get_args
 
 from pydantic import (
     BaseModel,
@@ -29,7 +28,7 @@ from pydantic_core import CoreSchema
 
 from dtdc_twin import plugins
 from dtdc_twin.config import KeyedError
-from dtdc_twin.config_errors import describe, names
+from dtdc_twin.config_errors import describe, members, names
 
 #: The union tag of the plug-in member.
 PLUGIN = "plug-in"
@@ -68,14 +67,14 @@ class ControllerKinds:
 
     def __get_pydantic_core_schema__(self, source: Any,
                                      handler: GetCoreSchemaHandler) -> CoreSchema:
-        kinds = {kind_of(m): m for m in _members(source) if m is not PluginControllerConfig}
+        kinds = {kind_of(m): m for m in members(source) if m is not PluginControllerConfig}
         shipped = tuple(kinds)
         plugin = Annotated[PluginControllerConfig,
                            BeforeValidator(functools.partial(_resolve, self.machine, shipped))]
-        members = (*(Annotated[m, Tag(k)] for k, m in kinds.items()),
-                   Annotated[plugin, Tag(PLUGIN)])
+        tagged = (*(Annotated[m, Tag(k)] for k, m in kinds.items()),
+                  Annotated[plugin, Tag(PLUGIN)])
         return handler.generate_schema(
-            Annotated[Union[members], Discriminator(_chooser(frozenset(shipped)))])  # noqa: UP007
+            Annotated[Union[tagged], Discriminator(_chooser(frozenset(shipped)))])  # noqa: UP007
 
 
 def kind_of(section: type[BaseModel]) -> str:
@@ -96,18 +95,10 @@ def shipped_kinds() -> tuple[str, ...]:
         spec = machines.find(machine)
         field = spec.scenario.model_fields.get("controller") if spec else None
         if field is not None:
-            out += [kind_of(m) for m in _members(field.annotation)
+            out += [kind_of(m) for m in members(field.annotation)
                     if isinstance(m, type) and issubclass(m, BaseModel)
                     and m is not PluginControllerConfig and "kind" in m.model_fields]
     return tuple(dict.fromkeys(out))
-
-
-def _members(annotation: Any) -> list[Any]:
-    if get_origin(annotation) is Annotated:
-        return _members(get_args(annotation)[0])
-    if get_origin(annotation) in (Union, UnionType):
-        return [m for a in get_args(annotation) for m in _members(a)]
-    return [annotation]
 
 
 def _chooser(shipped: frozenset[str]) -> Callable[[Any], str | None]:
