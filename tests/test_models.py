@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import ctypes.util
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -43,7 +44,8 @@ def test_readme_shows_the_preview_and_names_the_license(scene: Path) -> None:
     readme = (scene.parent / "README.md").read_text()
     assert "![" in readme and "](preview.png)" in readme
     assert "Apache" in readme and "LICENSE" in readme
-    assert "/work/" not in readme and "brief" not in readme.lower()
+    assert not re.search(r"(^|\s)/[a-z]+/", readme), "an absolute path of a machine"
+    assert "brief" not in readme.lower()
 
 
 @pytest.fixture(scope="module", params=SCENES, ids=IDS)
