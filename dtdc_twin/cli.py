@@ -341,16 +341,11 @@ def _identify(args: argparse.Namespace) -> int:
     if not 3 <= args.points <= MAX_POINTS or args.points % 2 == 0:
         raise ScenarioError("--points", "", f"must be odd, 3 … {MAX_POINTS}, got "
                             f"{args.points}")
-    if not 0 <= args.settle <= MAX_IDENTIFY_TIME:
-        raise ScenarioError("--settle", "", f"must be 0 … {MAX_IDENTIFY_TIME:g} s, got "
-                            f"{args.settle:g}")
+    _check_settle(args)
     if not sc.period <= args.window <= MAX_IDENTIFY_TIME:
         raise ScenarioError("--window", "", f"must be at least a period ({sc.period:g} s) "
                             f"and at most {MAX_IDENTIFY_TIME:g} s, got {args.window:g}")
-    args.out = args.out or Path("runs") / f"{sc.name}_characteristic.csv"
-    check_writable(args.out, ".csv", "--out")
-    if args.png is not None:
-        check_writable(args.png, ".png", "--png")
+    _check_characteristic_outputs(args, sc.name)
     characteristic = identify(
         lambda n: build_plant([config] * n, sc.period, sc.sensors.lowpass_time_constant,
                               [source] * n),
@@ -359,21 +354,30 @@ def _identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_settle(args: argparse.Namespace) -> None:
+    if not 0 <= args.settle <= MAX_IDENTIFY_TIME:
+        raise ScenarioError("--settle", "", f"must be 0 … {MAX_IDENTIFY_TIME:g} s, got "
+                            f"{args.settle:g}")
+
+
+def _check_characteristic_outputs(args: argparse.Namespace, name: str) -> None:
+    """identify's table (default runs/NAME_characteristic.csv) and plot, writable."""
+    args.out = args.out or Path("runs") / f"{name}_characteristic.csv"
+    check_writable(args.out, ".csv", "--out")
+    if args.png is not None:
+        check_writable(args.png, ".png", "--png")
+
+
 def _identify_from_logs(args: argparse.Namespace, sc: Any, source: str) -> int:
     from dtdc_twin.calibration import logs
     from dtdc_twin.calibration.replay import machine_for
     from dtdc_twin.machines.excavator.identification import identify_from_logs
 
-    if not 0 <= args.settle <= MAX_IDENTIFY_TIME:
-        raise ScenarioError("--settle", "", f"must be 0 … {MAX_IDENTIFY_TIME:g} s, got "
-                            f"{args.settle:g}")
+    _check_settle(args)
     if not 0 < args.window <= MAX_IDENTIFY_TIME:
         raise ScenarioError("--window", "", f"must be above 0 and at most "
                             f"{MAX_IDENTIFY_TIME:g} s, got {args.window:g}")
-    args.out = args.out or Path("runs") / f"{sc.name}_characteristic.csv"
-    check_writable(args.out, ".csv", "--out")
-    if args.png is not None:
-        check_writable(args.png, ".png", "--png")
+    _check_characteristic_outputs(args, sc.name)
     machine = machine_for(sc, source)
     read = logs.read_all(args.log, machine.schema(sc))
     characteristic = identify_from_logs(read, args.settle, args.window)

@@ -192,16 +192,8 @@ def _child(node: Any, part: str | int, source: str, here: Sequence[str | int]) -
 
 def _set(node: Any, part: str | int, value: Any, source: str,
          path: Sequence[str | int]) -> None:
-    if isinstance(part, int):
-        if not isinstance(node, list):
-            raise ScenarioError(source, dotted(path[:-1]), f"is not a list, it has no "
-                                f"element [{part}]")
-        if part >= len(node):
-            raise ScenarioError(source, dotted(path), f"index out of range (allowed: 0 … "
-                                f"{len(node) - 1})")
-    elif not isinstance(node, dict):
-        raise ScenarioError(source, dotted(path[:-1]), "is not a mapping, cannot set a key "
-                            "inside it")
+    """Set `part` of a mapping or list (an existing element of a list) to `value`."""
+    _child(node, part, source, path)  # the same checks as on the way down
     node[part] = value
 
 
