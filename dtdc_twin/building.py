@@ -14,7 +14,6 @@ import numpy as np
 from dtdc_twin import machines
 from dtdc_twin.config import (
     ContinuousTDCConfig,
-    DiscreteTDCConfig,
     ErrorFeedback,
     FirstOrderReferenceConfig,
     NaiveTDCConfig,
@@ -22,7 +21,7 @@ from dtdc_twin.config import (
     SecondOrderReferenceConfig,
 )
 from dtdc_twin.controllers.base import ControlAffineModel, Controller, Matrix
-from dtdc_twin.controllers.dt_tdc import DiscreteTDC, FiniteDifferenceState
+from dtdc_twin.controllers.dt_tdc import DiscreteTDC, FiniteDifferenceState, ModelEstimator
 from dtdc_twin.controllers.error_design import acting_gain, input_range, place_error_poles
 from dtdc_twin.controllers.per_row import PerRow, is_batched
 from dtdc_twin.controllers.tdc import TimeDelayControl
@@ -93,17 +92,19 @@ def _state_names(channels: Sequence[str], n: int) -> list[str]:
         f"x{i + 1}" for i in range(n)]
 
 
-def tdc(config: DiscreteTDCConfig | ContinuousTDCConfig | NaiveTDCConfig,
+def tdc(config: ErrorFeedback | ContinuousTDCConfig | NaiveTDCConfig,
         model: ControlAffineModel, reference: LinearReference, n_measured: int,
-        period: float, channels: Sequence[str], source: str) -> Controller:
-    """The shared TDC laws: DT-TDC on the full state (from finite differences when only
-    positions are measured) with its designed or given K, the continuous TDC or its naive
+        period: float, channels: Sequence[str], source: str,
+        estimator: ModelEstimator | None = None) -> Controller:
+    """The shared TDC laws: DT-TDC (a `dt_tdc` section) on the full state (from finite
+    differences when only positions are measured) with its designed or given K and, if
+    given, the `estimator` adapting its model; the continuous TDC or its naive
     discretization. `channels` name the tracked quantities."""
     n = reference.n_states
-    if isinstance(config, DiscreteTDCConfig):
+    if isinstance(config, ErrorFeedback):
         finite_difference = n != n_measured
         gain = error_gain(config, model, reference, finite_difference, channels, source)
-        inner = DiscreteTDC(model, reference, gain)
+        inner = DiscreteTDC(model, reference, gain, estimator)
         return FiniteDifferenceState(inner) if finite_difference else inner
     delay = round(config.delay / period) if isinstance(config, ContinuousTDCConfig) else 1
     derivative: Literal["forward", "backward"] = (

@@ -31,6 +31,8 @@ ARM_VARIANTS = (
     ("K = 0 (paper), held 8 s", "fig3_dt_tdc_0kg", (HOLD,)),
     ("designed, 7 rad/s, released", "designed_dt_tdc_0kg", ()),
     ("designed, 7 rad/s, held 8 s", "designed_dt_tdc_0kg", (HOLD,)),
+    ("designed + payload estimate, released", "estimated_payload_dt_tdc_0kg", ()),
+    ("designed + payload estimate, held 8 s", "estimated_payload_dt_tdc_0kg", (HOLD,)),
 )
 BANDWIDTHS = (3.0, 5.0, 7.0, 9.0)
 NOISE = (0.0, 1e-4, 3e-4, 1e-3)
@@ -53,15 +55,18 @@ def peak_torque(row: Mapping[str, Any]) -> float:
 
 
 def two_link_design(report: Report) -> None:
-    """Payload robustness of K = 0 and the designed K, released or held; then the same
-    under sensor noise and quantization, over the design bandwidth."""
+    """Payload robustness of K = 0, the designed K and the designed K with the payload
+    estimate, released or held; then the same under sensor noise and quantization, over
+    the design bandwidth."""
     report.section("Beyond the paper: the error feedback K designed, and the start-up",
                    "The two-link arm's steps (T = 0.05 s) with K = 0 (the paper) and with K "
-                   "placing every error pole at exp(−ωT), released at t = 0 or held at rest "
+                   "placing every error pole at exp(−ωT), and with the payload estimated "
+                   "into the design model as well, released at t = 0 or held at rest "
                    "by the controller for 8 s first; error = peak |q − q_d| after t = 3 s.")
-    runs = [scenario.load(TL / f"{name}.yaml") for name in ("fig5_dt_tdc_300kg",
-                                                           "designed_dt_tdc_300kg")]
-    plot_runs(list(zip(("K = 0 (paper), 300 kg", "designed K, 7 rad/s, 300 kg"),
+    runs = [scenario.load(TL / f"{name}.yaml") for name in (
+        "fig5_dt_tdc_300kg", "designed_dt_tdc_300kg", "estimated_payload_dt_tdc_300kg")]
+    plot_runs(list(zip(("K = 0 (paper), 300 kg", "designed K, 7 rad/s, 300 kg",
+                        "designed K + payload estimate, 300 kg"),
                        simulate_batch(runs), strict=True)),
               report.figure("two_link_designed_k_300kg.png", "K = 0 and the designed K"),
               spec_of(runs[0]).views)
@@ -84,15 +89,17 @@ def two_link_design(report: Report) -> None:
         paper = _sweep("fig3_dt_tdc_0kg", (), grid)
         designed = _sweep("designed_dt_tdc_0kg", (), {"controller.error_bandwidth":
                                                        list(BANDWIDTHS), **grid})
+        estimated = _sweep("estimated_payload_dt_tdc_0kg", (), grid)
         for value in values:
             for rows in [paper] + [[r for r in designed
                                     if r["controller.error_bandwidth"] == w]
-                                   for w in BANDWIDTHS]:
+                                   for w in BANDWIDTHS] + [estimated]:
                 pair = [r for r in rows if r[key] == value]
                 cells[(key, value)].append(" / ".join(_mrad(r) for r in pair))
         if key == "sensors.noise_std":
             heat = [r for r in designed if r["plant.payload_mass"] == 0]
-    report.table(["sensors", "K = 0", *(f"ω = {w:g}" for w in BANDWIDTHS)],
+    report.table(["sensors", "K = 0", *(f"ω = {w:g}" for w in BANDWIDTHS),
+                  "ω = 7 + payload estimate"],
                  [(f"{key.split('.')[1]} {value:g}", *cells[(key, value)])
                   for key, value in sensors])
     plot_heatmap([{**r, "error_after": after(r)} for r in heat], "controller.error_bandwidth",

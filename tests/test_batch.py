@@ -34,6 +34,12 @@ VARIANTS = {
          "plant.payload_changes=[{time: 0.2, mass: 50}, {time: 0.9, mass: 0}]"],
         ["plant.payload_changes=[]", "plant.payload_mass=1000"],
     ]),
+    "two_link_payload_estimate": (PICKUP, [
+        [*estimate, *v] for estimate in [["controller.payload_estimate={time_constant: 0.3}"]]
+        for v in (["plant.payload_changes=[{time: 0.71, mass: 300}]"],
+                  ["plant.payload_mass=100", "sensors.noise_std=1e-4", "seed=5",
+                   "plant.payload_changes=[]"],
+                  ["plant.payload_changes=[]", "plant.payload_mass=1000"])]),
     "two_link_pid": (PID, [
         [], ["plant.payload_mass=0"], ["plant.payload_mass=600", "seed=4",
                                         "sensors.quantization=1e-4"],

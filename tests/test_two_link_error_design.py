@@ -50,7 +50,8 @@ def test_designed_k_cuts_the_error_after_the_transient_at_every_payload(
 
 def test_designed_k_payload_ratio(paper: np.ndarray, designed: np.ndarray) -> None:
     """300 kg / 0 kg: 5.2 with K = 0, 2.9 with the design; the 1.5 of a payload-blind loop
-    it does not reach (the one-sample-old δ̂'s lag grows with the payload's δ changes)."""
+    it does not reach (the one-sample-old δ̂'s lag grows with the payload's δ changes); the
+    payload estimate does (`test_two_link_payload_estimate.py`)."""
     assert designed[1] / designed[0] < 4.0 < paper[1] / paper[0]
 
 

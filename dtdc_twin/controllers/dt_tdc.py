@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from types import MappingProxyType
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -13,6 +14,29 @@ from dtdc_twin.controllers.error_design import acting_gain, input_range
 from dtdc_twin.errors import ParameterError
 from dtdc_twin.reference import LinearReference
 from dtdc_twin.rows import rows_times
+
+
+class ModelEstimator(Protocol):
+    """Adapts parameters of the design model from the δ it leaves (an extra beyond the
+    paper): after δ(k−1) is known, `update` changes the model in place; the DT-TDC then
+    computes δ(k−1) again under the changed model, so that δ̂ and the model agree.
+
+    Attributes:
+      channels: diagnostic name → its channel names.
+    """
+
+    channels: Mapping[str, tuple[str, ...]]
+
+    def reset(self, n: int) -> None:
+        """The a-priori parameters again; n simulations."""
+
+    def update(self, x: Vector, delta: Vector) -> None:
+        """From the state x(k−1), (n, nx), and δ(k−1), (n, nx), under the current model."""
+
+    @property
+    def diagnostics(self) -> Mapping[str, Vector]:
+        """The estimates after the last update, name → (n, k)."""
+        ...
 
 
 class DiscreteTDC:
@@ -43,11 +67,17 @@ class DiscreteTDC:
         [(K e + (F − I) x + G r)/T;  F x_d + G r]
             = [[(F − I + K)/T, −K/T, G/T], [0, F, G]] [x; x_d; r].
 
+    With an `estimator` (a `ModelEstimator`, beyond the paper) the design model adapts:
+    δ(k−1) by eq 2 under the model of sample k − 1 updates it, and δ(k−1) is then taken
+    again under the updated one, T·δ(k−1) = x(k) − x(k−1) − T·[f(x_{k−1}) + B(x_{k−1})u_{k−1}],
+    what eq 3 predicts for the model the law now uses.
+
     Args:
       model: the a-priori design model (f, B, optional closed-form B⁺ and input bounds).
       reference: the desired dynamics (F, G) at the control period T.
       gain: the error feedback K, (nx, nx), inside range(B); zero by default (allowed when
         F is stable).
+      estimator: adapts `model` from δ, or None (the paper's fixed model).
 
     Raises:
       ParameterError: on ``gain``, of the wrong shape or with a part outside range(B).
@@ -57,9 +87,13 @@ class DiscreteTDC:
     """``delta_hat`` has the state's size: its channels are the design model's states."""
 
     def __init__(self, model: ControlAffineModel, reference: LinearReference,
-                 gain: ArrayLike | None = None) -> None:
+                 gain: ArrayLike | None = None,
+                 estimator: ModelEstimator | None = None) -> None:
         nx = reference.n_states
         self.model = model
+        self.estimator = estimator
+        if estimator is not None:
+            self.channels = MappingProxyType(dict(estimator.channels))
         self.reference = reference
         self.period = reference.period
         K = np.zeros((nx, nx)) if gain is None else np.asarray(gain, float)
@@ -81,6 +115,9 @@ class DiscreteTDC:
         self._drift_prev = np.zeros((n, nx))  # f_{k−1} + B_{k−1} u_{k−1}
         self._x_d = np.zeros((n, nx))
         self._delta = np.zeros((n, nx))
+        self._u_prev: Vector | None = None
+        if self.estimator is not None:
+            self.estimator.reset(n)
 
     def step(self, y: Vector, r: Vector) -> Vector:
         """u(k), (n, p), from the full states x(k) = y, (n, nx), and the reference inputs
@@ -91,6 +128,11 @@ class DiscreteTDC:
             self._x_d = x.copy()
         else:
             self._delta = (x - self._x_prev) / T - self._drift_prev
+            if self.estimator is not None and self._u_prev is not None:
+                self.estimator.update(self._x_prev, self._delta)
+                x_prev = self._x_prev
+                self._delta = (x - x_prev) / T - self.model.f(x_prev) - rows_times(
+                    self.model.B(x_prev), self._u_prev)
         f, B = self.model.f(x), self.model.B(x)
         w = rows_times(self._law, np.concatenate([x, self._x_d, r], axis=1))
         rho = w[:, :nx] - f - self._delta
@@ -98,6 +140,7 @@ class DiscreteTDC:
         self._x_prev = x.copy()
         self._f, self._B = f, B
         self._drift_prev = f + rows_times(B, u)
+        self._u_prev = u
         self._x_d = w[:, nx:]
         return u
 
@@ -105,11 +148,14 @@ class DiscreteTDC:
         """The input the plant got at this sample, (n, p), where it is not the one `step`
         returned (a layer below overrode it): the next δ estimate (eq 2) uses it."""
         self._drift_prev = self._f + rows_times(self._B, u)
+        self._u_prev = u
 
     @property
     def diagnostics(self) -> Mapping[str, Vector]:
-        """``delta_hat``: δ(k−1), the estimate used at this sample, (n, nx)."""
-        return {"delta_hat": self._delta}
+        """``delta_hat``: δ(k−1), the estimate used at this sample, (n, nx); with an
+        estimator, its estimates too."""
+        out = {"delta_hat": self._delta}
+        return out if self.estimator is None else out | dict(self.estimator.diagnostics)
 
 
 class FiniteDifferenceState:

@@ -16,6 +16,7 @@ from dtdc_twin.machines.two_link.baselines import ComputedTorque, JointPID
 from dtdc_twin.machines.two_link.config import ComputedTorqueConfig, PIDConfig, TwoLinkScenario
 from dtdc_twin.machines.two_link.design import manipulator_design_model
 from dtdc_twin.machines.two_link.model import build_model
+from dtdc_twin.machines.two_link.payload_estimate import PayloadEstimate
 from dtdc_twin.machines.two_link.plant import TwoLinkArmPlant, home
 from dtdc_twin.machines.two_link.point_mass import PointMassArm
 from dtdc_twin.plugin_config import PluginControllerConfig
@@ -75,9 +76,14 @@ def _controller(scenario: TwoLinkScenario, arm: PointMassArm, plant: TwoLinkArmP
         kp, kd = (building.per_channel(g, m, f"controller.{k}", source)
                   for k, g in (("kp", config.kp), ("kd", config.kd)))
         return ComputedTorque(reference, arm, kp, kd, plant.u_min, plant.u_max)
-    model = manipulator_design_model(arm, plant.u_min, plant.u_max)
+    estimate = config.payload_estimate
+    with building.keyed([source], {"payload_estimate.time_constant":
+                                   "controller.payload_estimate.time_constant"}):
+        payload = None if estimate is None else PayloadEstimate(
+            arm, scenario.period, estimate.time_constant)
+    model = manipulator_design_model(arm, plant.u_min, plant.u_max, payload)
     return building.tdc(config, model, reference, len(plant.sensor_names), scenario.period,
-                        plant.tracked_names, source)
+                        plant.tracked_names, source, payload)
 
 
 UNITS = ChannelUnits(
@@ -86,7 +92,8 @@ UNITS = ChannelUnits(
     truth={"disturbance": ("rad/s²", "rad/s²"), "rates": ("rad/s", "rad/s"),
            "torque": ("N·m", "N·m"), "payload": ("m", "m", "kg")},
     # δ̂ of the state (q, q̇): its rows are of q̇ [rad/s] and of q̈ [rad/s²]
-    diagnostics={"delta_hat": ("rad/s", "rad/s", "rad/s²", "rad/s²")})
+    diagnostics={"delta_hat": ("rad/s", "rad/s", "rad/s²", "rad/s²"),
+                 "payload_estimate": ("kg",)})
 
 VIEWS = (
     View("Joint angles vs desired", ("tracked", "desired", "measured", "input"), "rad"),
@@ -97,7 +104,8 @@ VIEWS = (
     View("Joint rates", ("truth/rates",), "rad/s", figure=False),
     View("δ̂, rows of the angles", ("controller/delta_hat",), "rad/s", figure=False),
     View("Payload position", ("truth/payload",), "m", figure=False),
-    View("Payload mass", ("truth/payload",), "kg", figure=False),
+    View("Payload mass and its estimate", ("truth/payload", "controller/payload_estimate"),
+         "kg", figure=False),
 )
 
 SPEC = MachineSpec(kind="two_link_arm", scenario=TwoLinkScenario, build=build, units=UNITS,

@@ -7,11 +7,12 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from dtdc_twin.config import (
-    DiscreteTDCConfig,
+    ErrorFeedback,
     Flag,
     KeyedError,
     Kilograms,
     NonNegativeSeconds,
+    PositiveSeconds,
     Radians,
     ScenarioBase,
     SecondOrderReferenceConfig,
@@ -52,6 +53,22 @@ class TwoLinkPlantConfig(Strict):
     joint_friction: tuple[_Friction, _Friction] | None = None
 
 
+class PayloadEstimateConfig(Strict):
+    """The payload at the stick tip estimated from δ and carried by the design model
+    (`payload_estimate.PayloadEstimate`): the estimate converges with `time_constant` [s]."""
+
+    time_constant: PositiveSeconds
+
+
+class ArmDiscreteTDCConfig(ErrorFeedback):
+    """The paper's DT-TDC in its manipulator form, eqs (10)–(15), with its error feedback K
+    (K = 0: the paper's) and, optionally, the payload estimated into the design model (none:
+    the paper's fixed point-mass model)."""
+
+    kind: Literal["dt_tdc"]
+    payload_estimate: PayloadEstimateConfig | None = None
+
+
 class PIDConfig(Strict):
     """Discrete PID per joint on e = q_d − q, gravity feed-forward from the point-mass model.
 
@@ -73,7 +90,7 @@ class ComputedTorqueConfig(Strict):
 
 
 TwoLinkController = Annotated[
-    DiscreteTDCConfig | PIDConfig | ComputedTorqueConfig | PluginControllerConfig,
+    ArmDiscreteTDCConfig | PIDConfig | ComputedTorqueConfig | PluginControllerConfig,
     ControllerKinds("two_link_arm")]
 
 

@@ -5,12 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from dtdc_twin.controllers.base import ControlAffineModel, Vector
+from dtdc_twin.machines.two_link.payload_estimate import PayloadEstimate
 from dtdc_twin.machines.two_link.point_mass import PointMassArm
 from dtdc_twin.rows import rows_times
 
 
 def manipulator_design_model(arm: PointMassArm, u_min: Vector | None = None,
-                             u_max: Vector | None = None) -> ControlAffineModel:
+                             u_max: Vector | None = None,
+                             payload: PayloadEstimate | None = None) -> ControlAffineModel:
     """The paper's manipulator form (§4, eqs 10–11) of D(q) q̈ + G(q) = u + η, x = (q, q̇):
 
         f(x) = [x₂; −D(x₁)⁻¹ G(x₁)],  B(x) = [0; D(x₁)⁻¹],  B⁺ = [0  D(x₁)]
@@ -27,18 +29,26 @@ def manipulator_design_model(arm: PointMassArm, u_min: Vector | None = None,
     Args:
       arm: the point-mass model giving D and G.
       u_min, u_max: actuator range [N·m], (2,), or None.
+      payload: the estimated payload at the stick tip added to D and G (its current m̂ per
+        simulation), or None (the paper's model).
     """
     cache: dict[bytes, tuple[Vector, Vector, Vector]] = {}
 
     def at(x: Vector) -> tuple[Vector, Vector, Vector]:
-        """D(q) (n, 2, 2), D(q)⁻¹ (n, 2, 2), G(q) (n, 2) for the latest q = x₁."""
+        """D(q) (n, 2, 2), D(q)⁻¹ (n, 2, 2), G(q) (n, 2) for the latest q = x₁ (and m̂)."""
         q = x[:, :2]
-        key = q.tobytes()
+        key = q.tobytes() if payload is None else q.tobytes() + payload.mass.tobytes()
         if key not in cache:
-            w = arm.terms(q)  # [D, adj D, det D, G]
             cache.clear()
-            cache[key] = (w[:, :4].reshape(-1, 2, 2),
-                          (w[:, 4:8] / w[:, 8:9]).reshape(-1, 2, 2), w[:, 9:])
+            if payload is None:
+                w = arm.terms(q)  # [D, adj D, det D, G]
+                cache[key] = (w[:, :4].reshape(-1, 2, 2),
+                              (w[:, 4:8] / w[:, 8:9]).reshape(-1, 2, 2), w[:, 9:])
+            else:
+                D, G = payload.inertia_and_gravity(q)
+                adj = np.stack([D[:, 1, 1], -D[:, 0, 1], -D[:, 1, 0], D[:, 0, 0]], axis=1)
+                det = D[:, 0, 0] * D[:, 1, 1] - D[:, 0, 1] * D[:, 1, 0]
+                cache[key] = (D, (adj / det[:, None]).reshape(-1, 2, 2), G)
         return cache[key]
 
     def f(x: Vector) -> Vector:
