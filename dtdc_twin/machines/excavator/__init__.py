@@ -31,6 +31,7 @@ from dtdc_twin.machines.excavator.hydraulics import HydraulicParams
 from dtdc_twin.machines.excavator.joystick import JoystickLayer
 from dtdc_twin.machines.excavator.kinematics import ExcavatorGeometry
 from dtdc_twin.machines.excavator.plant import ExcavatorPlant
+from dtdc_twin.machines.excavator.servo import ServoModel
 from dtdc_twin.machines.spec import ChannelUnits, MachineSpec, View
 from dtdc_twin.plugin_config import PluginControllerConfig
 from dtdc_twin.reference import LinearReference
@@ -115,8 +116,13 @@ def _controller(scenario: ExcavatorScenario, config: CylinderTDCConfig | ValvePI
                                            for k in ("rate", "margin", "motion_threshold",
                                                      "servo_time_constant")}):
                 crossing = DeadZoneCrossing(characteristic, scenario.period, c.rate, c.margin,
-                                            c.motion_threshold, c.servo_time_constant)
-        loop = CylinderTDC(characteristic, reference, gain, crossing)
+                                            c.motion_threshold, c.servo_time_constant, c.park)
+        servo = None
+        if config.servo_model is not None:
+            with building.keyed([source], {"servo_model.time_constant":
+                                           "controller.servo_model.time_constant"}):
+                servo = ServoModel(config.servo_model.time_constant, scenario.period)
+        loop = CylinderTDC(characteristic, reference, gain, crossing, servo)
     else:
         kp = building.per_channel(config.kp, 3, "controller.kp", source)
         ki = building.per_channel(config.ki, 3, "controller.ki", source)
@@ -134,7 +140,7 @@ UNITS = ChannelUnits(
            "tip": ("m", "m", "rad"), "constraint": ("m",)},
     diagnostics={"setpoint": ("m/s",) * 3, "velocity": ("m/s",) * 3,
                  "joystick_status": ("1",), "delta_hat": ("m/s²",) * 3, "w": ("m/s",) * 3,
-                 "crossing": ("1",) * 3})
+                 "crossing": ("1",) * 3, "spool_model": ("1",) * 3})
 
 VIEWS = (
     View("Bucket tip velocity vs joystick", ("tracked", "desired", "input"), "m/s"),
@@ -143,7 +149,7 @@ VIEWS = (
          ("controller/setpoint", "controller/velocity", "truth/cylinder_velocity",
           "controller/w"), "m/s"),
     View("PWM command and spool",
-         ("control", "truth/spool", "controller/crossing"), "1"),
+         ("control", "truth/spool", "controller/crossing", "controller/spool_model"), "1"),
     View("Tip path vs commanded", ("path/tip", "path/commanded"), "m"),
     View("Path error", ("path/error",), "m", "mm"),
     View("Bucket angle drift", ("path/error",), "rad"),

@@ -109,23 +109,35 @@ class CrossingConfig(Strict):
     """A start from standstill through the dead zone (`crossing.DeadZoneCrossing`): the
     command jumps to `margin` [-] inside the identified edge and ramps outward at `rate`
     [1/s] until the cylinder moves faster than `motion_threshold` [m/s]; the spool is
-    predicted with a first-order servo model of `servo_time_constant` [s]."""
+    predicted with a first-order servo model of `servo_time_constant` [s]; with `park`, a
+    cylinder standing with no set point rests at the middle of the identified dead zone."""
 
     rate: Annotated[PerSecond, Field(gt=0.0)]
     margin: Annotated[Dimensionless, Field(ge=0.0, lt=1.0)] = 0.1
     motion_threshold: Annotated[MetresPerSecond, Field(gt=0.0)] = 5e-4
     servo_time_constant: PositiveSeconds = 0.04
+    park: Flag = False
+
+
+class ServoModelConfig(Strict):
+    """The controller's first-order model of the valve servos (`servo.ServoModel`), of
+    `time_constant` [s]: the command leads the predicted spool onto the law's, and δ is
+    estimated from the predicted spool."""
+
+    time_constant: PositiveSeconds
 
 
 class CylinderTDCConfig(ErrorFeedback):
     """The paper's eq (16) per cylinder, on the identified valve characteristic Γ
     (`characteristic`: its CSV table; default the shipped one), with the error feedback K
     on the cylinder velocity errors (K = 0: the paper's; `error_poles`: one pole per
-    cylinder) and, optionally, a dead-zone `crossing` (none: the paper's law)."""
+    cylinder) and, optionally, a dead-zone `crossing` and a `servo_model` (none: the
+    paper's law)."""
 
     kind: Literal["dt_tdc"]
     characteristic: Annotated[str, Field(min_length=1)] | None = None
     crossing: CrossingConfig | None = None
+    servo_model: ServoModelConfig | None = None
 
 
 _ValveKp = Annotated[float, Unit("s/m")]

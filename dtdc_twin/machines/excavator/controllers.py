@@ -24,6 +24,7 @@ from dtdc_twin.controllers.dt_tdc import DiscreteTDC
 from dtdc_twin.machines.excavator.characteristic import ValveCharacteristic
 from dtdc_twin.machines.excavator.crossing import DeadZoneCrossing
 from dtdc_twin.machines.excavator.joystick import JoystickLayer
+from dtdc_twin.machines.excavator.servo import ServoModel
 from dtdc_twin.reference import LinearReference
 
 CYLINDERS = ("boom", "stick", "bucket")
@@ -86,22 +87,34 @@ class CylinderTDC:
     from standstill through the dead zone ramps the command instead, and the DT-TDC's δ
     estimate takes the spool the crossing predicts as the applied Γ(u).
 
+    With a `servo` model (`servo.ServoModel`, an extra), the command Γ⁻¹(w) (or the
+    crossing's) is the spool wanted at the end of the period: the command sent leads the
+    predicted spool onto it, and δ is estimated from the predicted spool,
+
+        u(k) = lead(s*(k)),   T·δ(k) = v(k+1) − Γ(ŝ(k+1))   instead of   v(k+1) − w(k);
+
+    the crossing's own spool prediction is then not used.
+
     Args:
       characteristic: the identified Γ (the design model; never the truth).
       reference: first-order desired velocity dynamics per cylinder at the period T.
       gain: K, (3, 3), or None for 0.
       crossing: the dead-zone crossing, or None (the paper's law).
+      servo: the servo model, or None (the paper's: Γ(u) is applied at once).
     """
 
     def __init__(self, characteristic: ValveCharacteristic, reference: LinearReference,
                  gain: ArrayLike | None = None,
-                 crossing: DeadZoneCrossing | None = None) -> None:
+                 crossing: DeadZoneCrossing | None = None,
+                 servo: ServoModel | None = None) -> None:
         self.characteristic = characteristic
         self.period = reference.period
         self.tdc = DiscreteTDC(velocity_design_model(characteristic, reference.period),
                                reference, gain)
         self.crossing = crossing
-        names = ("delta_hat", "w", *(("crossing",) if crossing is not None else ()))
+        self.servo = servo
+        names = ("delta_hat", "w", *(("crossing",) if crossing is not None else ()),
+                 *(("spool_model",) if servo is not None else ()))
         self.channels: Mapping[str, tuple[str, ...]] = MappingProxyType(
             dict.fromkeys(names, CYLINDERS))
         self.reset(1)
@@ -111,16 +124,21 @@ class CylinderTDC:
         self.tdc.reset(n)
         if self.crossing is not None:
             self.crossing.reset(n)
+        if self.servo is not None:
+            self.servo.reset(n)
         self._w = np.zeros((n, 3))
 
     def step(self, v: Vector, setpoint: Vector) -> Vector:
         """u(k), (n, 3), from the measured velocities v(k) and set points, (n, 3) [m/s]."""
         self._w = self.tdc.step(v, setpoint)
         u = self.characteristic.inverse(self._w)
-        if self.crossing is None:
-            return u
-        u, crossing, spool = self.crossing.step(v, setpoint, u)
-        if crossing.any():
+        crossing = spool = None
+        if self.crossing is not None:
+            u, crossing, spool = self.crossing.step(v, setpoint, u)
+        if self.servo is not None:
+            u = self.servo.lead(u)
+            self.tdc.applied(self.characteristic(self.servo.advance(u)))
+        elif crossing is not None and spool is not None and crossing.any():
             self.tdc.applied(np.where(crossing, spool, self._w))
         return u
 
@@ -128,9 +146,13 @@ class CylinderTDC:
     def diagnostics(self) -> Mapping[str, Vector]:
         """``delta_hat``: δ(k−1) [m/s²], T·δ the velocity Γ missed, (n, 3); ``w`` = Γ(u)
         asked by the law [m/s], (n, 3); with a crossing, ``crossing`` (1 where a cylinder
-        is crossing its dead zone)."""
+        is crossing its dead zone); with a servo model, ``spool_model`` (the predicted
+        spool [-])."""
         out = {"delta_hat": self.tdc.diagnostics["delta_hat"], "w": self._w}
-        return out if self.crossing is None else out | dict(self.crossing.diagnostics)
+        for part in (self.crossing, self.servo):
+            if part is not None:
+                out |= dict(part.diagnostics)
+        return out
 
 
 class ValvePI:

@@ -17,6 +17,12 @@ to `margin` inside the edge in the asked direction and ramps outward at `rate` u
 cylinder is seen moving that way (or the set point no longer asks); the DT-TDC takes over
 from the spool position a first-order servo model predicts, its δ estimate starting from
 that spool's Γ rather than from a wound-up w. The law stays the paper's everywhere else.
+
+With `park`, a cylinder standing with no set point has its command moved to the middle of
+the identified dead zone, (u_low + u_high)/2, instead of where the law left it, next to the
+edge of the direction it last moved in: a start either way, the reversal's included, then
+has the same way to go to its edge (the boom's raising edge is 0.55 away from where its
+lowering stopped, 0.375 from the middle).
 """
 
 from __future__ import annotations
@@ -45,11 +51,13 @@ class DeadZoneCrossing:
       motion_threshold: |v| [m/s] from which a cylinder counts as moving.
       servo_time_constant: τ̂ [s] of the servo model that predicts the spool (first-order
         lag), the controller's assumption, never the truth's.
+      park: whether a cylinder standing (|v| below `motion_threshold`) with no set point
+        (|v_sp| ≤ `ASKED`) rests at the middle of the identified dead zone.
     """
 
     def __init__(self, characteristic: ValveCharacteristic, period: float, rate: float,
                  margin: float = 0.1, motion_threshold: float = 5e-4,
-                 servo_time_constant: float = 0.04) -> None:
+                 servo_time_constant: float = 0.04, park: bool = False) -> None:
         for name, value in (("rate", rate), ("motion_threshold", motion_threshold),
                             ("servo_time_constant", servo_time_constant)):
             if not value > 0.0:
@@ -64,6 +72,8 @@ class DeadZoneCrossing:
         self.margin = margin
         self.motion_threshold = motion_threshold
         self._low, self._high = zones[None, :, 0].copy(), zones[None, :, 1].copy()
+        self.park = park
+        self._middle = 0.5 * (self._low + self._high)
         self._decay = float(np.exp(-period / servo_time_constant))
         self.reset(1)
 
@@ -79,9 +89,9 @@ class DeadZoneCrossing:
     def step(self, v: Vector, setpoint: Vector, u_law: Vector
              ) -> tuple[Vector, NDArray[np.bool_], Vector]:
         """The command u, (n, 3), from the measured velocities v and set points [m/s] and
-        the command of the law u_law, each (n, 3); which cylinders are crossing, (n, 3);
-        and Γ of the spool predicted at the end of the coming period [m/s], (n, 3), what
-        the DT-TDC should take as applied where they are."""
+        the command of the law u_law, each (n, 3); which cylinders are crossing or parked,
+        (n, 3), where u is not the law's; and Γ of the spool predicted at the end of the
+        coming period [m/s], (n, 3), what the DT-TDC should take as applied there."""
         sign = np.where(setpoint > ASKED, 1.0, np.where(setpoint < -ASKED, -1.0, 0.0))
         edge = np.where(sign > 0.0, self._high, self._low)
         growing = np.abs(setpoint) > np.abs(self._setpoint)  # a start, not a stop
@@ -98,9 +108,14 @@ class DeadZoneCrossing:
         self._ramp = np.where(self.crossing, np.clip(self._ramp + s * self.step_size, -1.0, 1.0),
                               self._ramp)
         u = np.where(self.crossing, s * np.maximum(s * self._ramp, s * u_law), u_law)
+        overridden = self.crossing.copy()
+        if self.park:
+            parked = (sign == 0.0) & (np.abs(v) < self.motion_threshold)
+            u = np.where(parked, self._middle, u)
+            overridden |= parked
         self._u = u
         self._spool = u + (self._spool - u) * self._decay
-        return u, self.crossing.copy(), self.characteristic(self._spool)
+        return u, overridden, self.characteristic(self._spool)
 
     @property
     def diagnostics(self) -> Mapping[str, Vector]:
