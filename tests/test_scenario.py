@@ -79,7 +79,7 @@ def test_a_combination_the_machine_cannot_run_cannot_be_written() -> None:
         scenario.load(excavator, ["joystick={max_cylinder_speed: -1}"])
     with pytest.raises(ScenarioError, match=r"controller\.kp: unknown key in controller "
                        r"\(allowed: gain, error_poles, error_bandwidth, kind, characteristic, "
-                       r"crossing\)"):
+                       r"crossing, servo_model\)"):
         scenario.load(excavator, ["controller.kp=0.5"])
     with pytest.raises(ScenarioError, match=r"reference\.kind: unknown kind 'second_order' "
                        r"\(allowed: first_order\)"):
