@@ -117,6 +117,9 @@ LEVELLING_VARIANTS = (
     ("dead-zone crossing, 1 /s", "levelling_dt_tdc_crossing", ()),
     ("dead-zone crossing, 1 /s, K: pole 0.5", "levelling_dt_tdc_crossing",
      ("controller.error_poles=[0.5]",)),
+    ("servo model + parked crossing", "levelling_dt_tdc_servo", ()),
+    ("servo model + parked crossing, K: pole 0.4", "levelling_dt_tdc_servo",
+     ("controller.error_poles=[0.4]",)),
 )
 LEVELLING_FIGURES = ("peak_reversal_speed_error_ratio", "peak_reversal_speed_error",
                      "peak_plateau_speed_error", "rms_plateau_speed_error",
@@ -128,8 +131,9 @@ VARIATIONS = (("plant.payload_mass", 0.0, 0.2), ("plant.hydraulics.pump_flow", 6
 
 
 def excavator_levelling(report: Report) -> None:
-    """The levelling pass: the paper's law against the dead-zone crossing, empty and with
-    0.2 kg; where the reversal's spike comes from; the same over hydraulic variations."""
+    """The levelling pass: the paper's law against the dead-zone crossing and the servo
+    model, empty and with 0.2 kg; where the reversal's spike comes from; the same over
+    hydraulic variations."""
     report.section("Beyond the paper: the levelling pass's reversal through the dead zone",
                    "Bucket-speed error |(V_x, V_z) − (V_x, V_z)_d| at the reversal and on the "
                    "plateaus [% of the 40 mm/s commanded], cutting-edge height error over the "
@@ -144,15 +148,16 @@ def excavator_levelling(report: Report) -> None:
                   "plateau peak [%]", "plateau RMS [%]", "height peak [mm]", "height RMS [mm]",
                   "bucket drift [deg]"], table)
     plot_runs([(f"{label}, 0.2 kg", runs[(label, "0.2")][1]) for label in
-               (LEVELLING_VARIANTS[0][0], LEVELLING_VARIANTS[3][0])],
-              report.figure("levelling_crossing.png", "the paper's law and the crossing"),
+               (LEVELLING_VARIANTS[0][0], LEVELLING_VARIANTS[3][0], LEVELLING_VARIANTS[5][0])],
+              report.figure("levelling_crossing.png",
+                            "the paper's law, the crossing and the servo model"),
               spec_of(runs[(LEVELLING_VARIANTS[0][0], "0")][0]).views)
     report.text("Where the spike comes from: at its peak, each cylinder's part of the error "
                 "along it [mm/s] (`reversal.py`), and how long each stood while asked to move "
                 "during the reversal [s]:")
     geometry = ExcavatorGeometry.from_model(build_model())
     rows = []
-    for label in (LEVELLING_VARIANTS[0][0], LEVELLING_VARIANTS[3][0]):
+    for label in (LEVELLING_VARIANTS[0][0], LEVELLING_VARIANTS[3][0], LEVELLING_VARIANTS[5][0]):
         for payload in ("0", "0.2"):
             sc, tr = runs[(label, payload)]
             b = spike_breakdown(tr, geometry, assemble(sc).reference)
@@ -167,7 +172,8 @@ def excavator_levelling(report: Report) -> None:
                 "constant (30–60 ms), seed 0, the mean and the worst:")
     rows = []
     for label, stem in ((LEVELLING_VARIANTS[0][0], "levelling_dt_tdc"),
-                        (LEVELLING_VARIANTS[3][0], "levelling_dt_tdc_crossing")):
+                        (LEVELLING_VARIANTS[3][0], "levelling_dt_tdc_crossing"),
+                        (LEVELLING_VARIANTS[5][0], "levelling_dt_tdc_servo")):
         done = sweep(scenario.load(EX / f"{stem}_0kg.yaml"), {}, "report", samples=16,
                      uncertain=uncertain)
         values = {k: [float(r[k]) for r in done] for k in
