@@ -17,6 +17,17 @@ to `margin` inside the edge in the asked direction and ramps outward at `rate` u
 cylinder is seen moving that way (or the set point no longer asks); the DT-TDC takes over
 from the spool position a first-order servo model predicts, its δ estimate starting from
 that spool's Γ rather than from a wound-up w. The law stays the paper's everywhere else.
+
+With `park`, a cylinder standing with no set point has its command moved to the middle of
+the identified dead zone, (u_low + u_high)/2, instead of where the law left it, next to the
+edge of the direction it last moved in: a start either way, the reversal's included, then
+has the same way to go to its edge (the boom's raising edge is 0.55 away from where its
+lowering stopped, 0.375 from the middle).
+
+With `learn`, the command at which a cylinder was seen to start (the one of the sample
+before its first measured motion) replaces the identified edge for its next start in that
+direction: the next ramp starts `margin` inside it. The first start each way, the only one
+of a single out-and-back pass, uses the identified edge, as without `learn`.
 """
 
 from __future__ import annotations
@@ -45,11 +56,15 @@ class DeadZoneCrossing:
       motion_threshold: |v| [m/s] from which a cylinder counts as moving.
       servo_time_constant: τ̂ [s] of the servo model that predicts the spool (first-order
         lag), the controller's assumption, never the truth's.
+      park: whether a cylinder standing (|v| below `motion_threshold`) with no set point
+        (|v_sp| ≤ `ASKED`) rests at the middle of the identified dead zone.
+      learn: whether a start uses the edge where the last start that way was seen.
     """
 
     def __init__(self, characteristic: ValveCharacteristic, period: float, rate: float,
                  margin: float = 0.1, motion_threshold: float = 5e-4,
-                 servo_time_constant: float = 0.04) -> None:
+                 servo_time_constant: float = 0.04, park: bool = False,
+                 learn: bool = False) -> None:
         for name, value in (("rate", rate), ("motion_threshold", motion_threshold),
                             ("servo_time_constant", servo_time_constant)):
             if not value > 0.0:
@@ -64,6 +79,8 @@ class DeadZoneCrossing:
         self.margin = margin
         self.motion_threshold = motion_threshold
         self._low, self._high = zones[None, :, 0].copy(), zones[None, :, 1].copy()
+        self.park, self.learn = park, learn
+        self._middle = 0.5 * (self._low + self._high)
         self._decay = float(np.exp(-period / servo_time_constant))
         self.reset(1)
 
@@ -75,15 +92,18 @@ class DeadZoneCrossing:
         self._u = np.zeros((n, 3))
         self._spool = np.zeros((n, 3))
         self._setpoint = np.zeros((n, 3))
+        #: the edges in use, (n, 3) each: the identified ones, or where starts were seen
+        self.edges = (np.repeat(self._low, n, axis=0), np.repeat(self._high, n, axis=0))
 
     def step(self, v: Vector, setpoint: Vector, u_law: Vector
              ) -> tuple[Vector, NDArray[np.bool_], Vector]:
         """The command u, (n, 3), from the measured velocities v and set points [m/s] and
-        the command of the law u_law, each (n, 3); which cylinders are crossing, (n, 3);
-        and Γ of the spool predicted at the end of the coming period [m/s], (n, 3), what
-        the DT-TDC should take as applied where they are."""
+        the command of the law u_law, each (n, 3); which cylinders are crossing or parked,
+        (n, 3), where u is not the law's; and Γ of the spool predicted at the end of the
+        coming period [m/s], (n, 3), what the DT-TDC should take as applied there."""
         sign = np.where(setpoint > ASKED, 1.0, np.where(setpoint < -ASKED, -1.0, 0.0))
-        edge = np.where(sign > 0.0, self._high, self._low)
+        low, high = self.edges
+        edge = np.where(sign > 0.0, high, low)
         growing = np.abs(setpoint) > np.abs(self._setpoint)  # a start, not a stop
         self._setpoint = setpoint.copy()
         start = ((sign != 0.0) & growing & (np.abs(v) < self.motion_threshold)
@@ -92,15 +112,30 @@ class DeadZoneCrossing:
         self._ramp = np.where(start, np.where(sign * (self._u - inner) > 0.0, self._u, inner),
                               self._ramp)
         self._sign = np.where(start, sign, self._sign)
-        ended = self.crossing & ((sign != self._sign) | (self._sign * v >= self.motion_threshold))
+        moved = self.crossing & (sign == self._sign) & (self._sign * v >= self.motion_threshold)
+        if self.learn:
+            self._remember(moved)
+        ended = self.crossing & ((sign != self._sign) | moved)
         self.crossing = (self.crossing & ~ended) | start
         s = self._sign
         self._ramp = np.where(self.crossing, np.clip(self._ramp + s * self.step_size, -1.0, 1.0),
                               self._ramp)
         u = np.where(self.crossing, s * np.maximum(s * self._ramp, s * u_law), u_law)
+        overridden = self.crossing.copy()
+        if self.park:
+            parked = (sign == 0.0) & (np.abs(v) < self.motion_threshold)
+            u = np.where(parked, self._middle, u)
+            overridden |= parked
         self._u = u
         self._spool = u + (self._spool - u) * self._decay
-        return u, self.crossing.copy(), self.characteristic(self._spool)
+        return u, overridden, self.characteristic(self._spool)
+
+    def _remember(self, moved: NDArray[np.bool_]) -> None:
+        """The previous command as the edge of the direction a cylinder was seen to start
+        in, where `moved` (n, 3)."""
+        low, high = self.edges
+        self.edges = (np.where(moved & (self._sign < 0.0), self._u, low),
+                      np.where(moved & (self._sign > 0.0), self._u, high))
 
     @property
     def diagnostics(self) -> Mapping[str, Vector]:
