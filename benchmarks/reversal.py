@@ -8,6 +8,11 @@ kept as options, each against the variant it changes.
 - ``flat boom``: the identified Γ with the boom's raising branch at a third of its
   velocities, the slope the boom shows starting under load in the return pose: evidence
   that Γ's slope there, not the servo, limits the ramp-up after the start.
+- ``learning``: the command at which a cylinder was seen to start (the one of the sample
+  before its first measured motion) replaces the identified edge for its next start in that
+  direction (`LearningCrossing`, a subclass of the shipped crossing); the first start each
+  way, the only one of a single out-and-back pass, uses the identified edge, so it shows on
+  two passes only.
 - the boom's share of the bucket's speed on the return, |J(q)[:2, 0] q̇_0| / |V| for
   V = (−40 mm/s, 0, 0) and q̇ = J(q)⁻¹ V at the pose measured at t = 5 s: what a standing
   boom alone costs, against |V| for holding every cylinder.
@@ -15,7 +20,7 @@ kept as options, each against the variant it changes.
 Run: `.venv/bin/python benchmarks/reversal.py` (a dozen seconds); prints, per experiment
 and payload, the levelling figures (`levelling.LEVELLING_UNITS`), the boom's share, and two
 traces: the held 0 kg run with the crossing around the return's start, and the 0.2 kg
-servo variant on two passes with `controller.crossing.learn` around the second return's
+servo variant on two passes with the learning crossing around the second return's
 start (boom spool, boom and stick velocities, supply pressure, from the truth).
 """
 
@@ -38,6 +43,7 @@ from dtdc_twin.machines.excavator.characteristic import (  # noqa: E402
     ValveCharacteristic,
 )
 from dtdc_twin.machines.excavator.controllers import CylinderTDC, JoystickCascade  # noqa: E402
+from dtdc_twin.machines.excavator.crossing import DeadZoneCrossing  # noqa: E402
 from dtdc_twin.machines.excavator.kinematics import (  # noqa: E402
     ExcavatorGeometry,
     jacobian,
@@ -46,6 +52,7 @@ from dtdc_twin.machines.excavator.kinematics import (  # noqa: E402
 )
 from dtdc_twin.machines.excavator.model import build_model  # noqa: E402
 from dtdc_twin.paths import SCENARIOS_DIR  # noqa: E402
+from dtdc_twin.simulation import run  # noqa: E402
 from dtdc_twin.trajectory import Trajectory  # noqa: E402
 
 EXCAVATOR = SCENARIOS_DIR / "excavator"
@@ -75,6 +82,36 @@ class HoldingCascade(JoystickCascade):
         self._setpoint = np.where(boom_crossing & (np.arange(3) > 0), 0.0, setpoint)
         self._status = status[:, None].astype(float)
         return self.loop.step(self._v, self._setpoint)
+
+
+class LearningCrossing(DeadZoneCrossing):
+    """The shipped crossing, but a start uses the edge where the last start that way was
+    seen: per simulation and cylinder, the command of the sample before the motion."""
+
+    def reset(self, n: int) -> None:
+        super().reset(n)
+        zones = self.characteristic.dead_zone()
+        self._low, self._high = (np.repeat(zones[None, :, j], n, axis=0) for j in (0, 1))
+
+    def step(self, v: Vector, setpoint: Vector, u_law: Vector
+             ) -> tuple[Vector, np.ndarray, Vector]:
+        sign = np.where(setpoint > 2e-4, 1.0, np.where(setpoint < -2e-4, -1.0, 0.0))
+        moved = self.crossing & (sign == self._sign) & (self._sign * v >= self.motion_threshold)
+        self._low = np.where(moved & (self._sign < 0.0), self._u, self._low)
+        self._high = np.where(moved & (self._sign > 0.0), self._u, self._high)
+        return super().step(v, setpoint, u_law)
+
+
+def learning(sc: scenario.ScenarioBase) -> Trajectory:
+    """The scenario's run with its crossing replaced by a `LearningCrossing`."""
+    sim = assemble(sc)
+    cascade = sim.controller
+    assert isinstance(cascade, JoystickCascade) and isinstance(cascade.loop, CylinderTDC)
+    c = sc.controller.crossing
+    cascade.loop.crossing = LearningCrossing(cascade.loop.characteristic, sc.period, c.rate,
+                                             c.margin, c.motion_threshold,
+                                             c.servo_time_constant, c.park)
+    return run(sim)
 
 
 def flat_boom(path: Path) -> Path:
@@ -137,9 +174,13 @@ def main() -> None:
         assert isinstance(parts, JoystickCascade)
         trace("held, crossing, 0 kg:", simulate(sc, controller=HoldingCascade(
             parts.joystick, parts.loop, parts.period)), 5.0, 5.6)
-        trace("learning, servo model, 0.2 kg, two passes:", simulate(scenario.load(
-            EXCAVATOR / "levelling_dt_tdc_servo_payload.yaml",
-            [*TWICE, "controller.crossing.learn=true"])), 13.0, 13.3)
+        for payload in ("0kg", "payload"):
+            twice = scenario.load(EXCAVATOR / f"levelling_dt_tdc_servo_{payload}.yaml", TWICE)
+            print(line(f"levelling_dt_tdc_servo_{payload}, two passes",
+                       dict(simulate(twice).metrics)))
+            learnt = learning(twice)
+            print(line("  + learning the edges", dict(learnt.metrics)))
+        trace("learning, servo model, 0.2 kg, two passes:", learnt, 13.0, 13.3)
 
 
 if __name__ == "__main__":

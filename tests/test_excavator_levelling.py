@@ -119,25 +119,6 @@ def test_parking_rests_a_standing_cylinder_at_the_middle_of_its_dead_zone() -> N
     assert not _crossing().park  # off unless asked for
 
 
-def test_learning_starts_from_where_the_last_start_was_seen() -> None:
-    """The first start each way is the identified edge's; the next starts `margin` inside
-    the command of the sample before the motion was measured."""
-    high = ValveCharacteristic.load(SHIPPED).dead_zone()[0, 1]
-    learning, plain = _crossing(learn=True), _crossing()
-    still, ask, law = np.zeros((1, 3)), np.array([[2e-3, 0.0, 0.0]]), np.zeros((1, 3))
-    for crossing in (learning, plain):
-        crossing.reset(1)
-    for _ in range(8):  # the first start: the same with or without learning
-        assert learning.step(still, ask, law)[0][0, 0] == plain.step(still, ask, law)[0][0, 0]
-    seen = learning.step(still, ask, law)[0][0, 0]
-    learning.step(np.array([[1e-3, 0.0, 0.0]]), ask, law)  # it moves
-    assert learning.edges[1][0, 0] == seen and learning.edges[0][0, 0] < 0  # that way only
-    learning.step(still, 0 * ask, law)  # stopped
-    u, active, _ = learning.step(still, ask, law)  # the next start that way
-    assert active[0, 0] and u[0, 0] == pytest.approx(seen - 0.1 + T)
-    assert seen > high
-
-
 def test_the_servo_model_leads_its_spool_onto_the_target() -> None:
     """Unclipped, the predicted spool reaches the target at the end of the period; the
     model is the exact discretisation of ṡ = (u − s)/τ̂; the command stays in [−1, 1]."""
@@ -164,14 +145,13 @@ def test_bad_crossing_parameters_are_one_line_errors() -> None:
                  str(PAPER))
 
 
-@pytest.mark.parametrize("extras", [{}, {"park": True, "learn": True, "servo": True}])
+@pytest.mark.parametrize("extras", [{}, {"park": True, "servo": True}])
 def test_crossing_rows_are_independent(extras: dict[str, bool]) -> None:
     characteristic = ValveCharacteristic.load(SHIPPED)
     reference = LinearReference.first_order([0.04] * 3, T, "exact")
     loop = CylinderTDC(characteristic, reference,
                        crossing=DeadZoneCrossing(characteristic, T, rate=1.0,
-                                                 park=extras.get("park", False),
-                                                 learn=extras.get("learn", False)),
+                                                 park=extras.get("park", False)),
                        servo=ServoModel(0.04, T) if extras.get("servo") else None)
     rng = np.random.default_rng(4)
     v = np.cumsum(rng.normal(scale=1e-3, size=(40, 6, 3)), axis=0)

@@ -116,8 +116,7 @@ def _controller(scenario: ExcavatorScenario, config: CylinderTDCConfig | ValvePI
                                            for k in ("rate", "margin", "motion_threshold",
                                                      "servo_time_constant")}):
                 crossing = DeadZoneCrossing(characteristic, scenario.period, c.rate, c.margin,
-                                            c.motion_threshold, c.servo_time_constant, c.park,
-                                            c.learn)
+                                            c.motion_threshold, c.servo_time_constant, c.park)
         servo = None
         if config.servo_model is not None:
             with building.keyed([source], {"servo_model.time_constant":

@@ -110,15 +110,13 @@ class CrossingConfig(Strict):
     command jumps to `margin` [-] inside the identified edge and ramps outward at `rate`
     [1/s] until the cylinder moves faster than `motion_threshold` [m/s]; the spool is
     predicted with a first-order servo model of `servo_time_constant` [s]; with `park`, a
-    cylinder standing with no set point rests at the middle of the identified dead zone;
-    with `learn`, a start uses the edge where the last start that way was seen."""
+    cylinder standing with no set point rests at the middle of the identified dead zone."""
 
     rate: Annotated[PerSecond, Field(gt=0.0)]
     margin: Annotated[Dimensionless, Field(ge=0.0, lt=1.0)] = 0.1
     motion_threshold: Annotated[MetresPerSecond, Field(gt=0.0)] = 5e-4
     servo_time_constant: PositiveSeconds = 0.04
     park: Flag = False
-    learn: Flag = False
 
 
 class ServoModelConfig(Strict):

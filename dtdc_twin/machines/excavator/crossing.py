@@ -23,11 +23,6 @@ the identified dead zone, (u_low + u_high)/2, instead of where the law left it, 
 edge of the direction it last moved in: a start either way, the reversal's included, then
 has the same way to go to its edge (the boom's raising edge is 0.55 away from where its
 lowering stopped, 0.375 from the middle).
-
-With `learn`, the command at which a cylinder was seen to start (the one of the sample
-before its first measured motion) replaces the identified edge for its next start in that
-direction: the next ramp starts `margin` inside it. The first start each way, the only one
-of a single out-and-back pass, uses the identified edge, as without `learn`.
 """
 
 from __future__ import annotations
@@ -58,13 +53,11 @@ class DeadZoneCrossing:
         lag), the controller's assumption, never the truth's.
       park: whether a cylinder standing (|v| below `motion_threshold`) with no set point
         (|v_sp| ≤ `ASKED`) rests at the middle of the identified dead zone.
-      learn: whether a start uses the edge where the last start that way was seen.
     """
 
     def __init__(self, characteristic: ValveCharacteristic, period: float, rate: float,
                  margin: float = 0.1, motion_threshold: float = 5e-4,
-                 servo_time_constant: float = 0.04, park: bool = False,
-                 learn: bool = False) -> None:
+                 servo_time_constant: float = 0.04, park: bool = False) -> None:
         for name, value in (("rate", rate), ("motion_threshold", motion_threshold),
                             ("servo_time_constant", servo_time_constant)):
             if not value > 0.0:
@@ -79,7 +72,7 @@ class DeadZoneCrossing:
         self.margin = margin
         self.motion_threshold = motion_threshold
         self._low, self._high = zones[None, :, 0].copy(), zones[None, :, 1].copy()
-        self.park, self.learn = park, learn
+        self.park = park
         self._middle = 0.5 * (self._low + self._high)
         self._decay = float(np.exp(-period / servo_time_constant))
         self.reset(1)
@@ -92,8 +85,6 @@ class DeadZoneCrossing:
         self._u = np.zeros((n, 3))
         self._spool = np.zeros((n, 3))
         self._setpoint = np.zeros((n, 3))
-        #: the edges in use, (n, 3) each: the identified ones, or where starts were seen
-        self.edges = (np.repeat(self._low, n, axis=0), np.repeat(self._high, n, axis=0))
 
     def step(self, v: Vector, setpoint: Vector, u_law: Vector
              ) -> tuple[Vector, NDArray[np.bool_], Vector]:
@@ -102,8 +93,7 @@ class DeadZoneCrossing:
         (n, 3), where u is not the law's; and Γ of the spool predicted at the end of the
         coming period [m/s], (n, 3), what the DT-TDC should take as applied there."""
         sign = np.where(setpoint > ASKED, 1.0, np.where(setpoint < -ASKED, -1.0, 0.0))
-        low, high = self.edges
-        edge = np.where(sign > 0.0, high, low)
+        edge = np.where(sign > 0.0, self._high, self._low)
         growing = np.abs(setpoint) > np.abs(self._setpoint)  # a start, not a stop
         self._setpoint = setpoint.copy()
         start = ((sign != 0.0) & growing & (np.abs(v) < self.motion_threshold)
@@ -112,10 +102,7 @@ class DeadZoneCrossing:
         self._ramp = np.where(start, np.where(sign * (self._u - inner) > 0.0, self._u, inner),
                               self._ramp)
         self._sign = np.where(start, sign, self._sign)
-        moved = self.crossing & (sign == self._sign) & (self._sign * v >= self.motion_threshold)
-        if self.learn:
-            self._remember(moved)
-        ended = self.crossing & ((sign != self._sign) | moved)
+        ended = self.crossing & ((sign != self._sign) | (self._sign * v >= self.motion_threshold))
         self.crossing = (self.crossing & ~ended) | start
         s = self._sign
         self._ramp = np.where(self.crossing, np.clip(self._ramp + s * self.step_size, -1.0, 1.0),
@@ -129,13 +116,6 @@ class DeadZoneCrossing:
         self._u = u
         self._spool = u + (self._spool - u) * self._decay
         return u, overridden, self.characteristic(self._spool)
-
-    def _remember(self, moved: NDArray[np.bool_]) -> None:
-        """The previous command as the edge of the direction a cylinder was seen to start
-        in, where `moved` (n, 3)."""
-        low, high = self.edges
-        self.edges = (np.where(moved & (self._sign < 0.0), self._u, low),
-                      np.where(moved & (self._sign > 0.0), self._u, high))
 
     @property
     def diagnostics(self) -> Mapping[str, Vector]:
