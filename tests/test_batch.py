@@ -19,6 +19,7 @@ PID = SCENARIOS_DIR / "two_link" / "steps_pid_300kg.yaml"
 LEVELLING = SCENARIOS_DIR / "excavator" / "levelling_dt_tdc_0kg.yaml"
 DIGGING = SCENARIOS_DIR / "excavator" / "digging_pi.yaml"
 
+ESTIMATE = "controller.payload_estimate={time_constant: 0.3}"
 #: Per machine: the base scenario and, per simulation, overrides of the keys a batch varies.
 VARIANTS = {
     "first_order": (FIG2, [
@@ -35,11 +36,10 @@ VARIANTS = {
         ["plant.payload_changes=[]", "plant.payload_mass=1000"],
     ]),
     "two_link_payload_estimate": (PICKUP, [
-        [*estimate, *v] for estimate in [["controller.payload_estimate={time_constant: 0.3}"]]
-        for v in (["plant.payload_changes=[{time: 0.71, mass: 300}]"],
-                  ["plant.payload_mass=100", "sensors.noise_std=1e-4", "seed=5",
-                   "plant.payload_changes=[]"],
-                  ["plant.payload_changes=[]", "plant.payload_mass=1000"])]),
+        [ESTIMATE, "plant.payload_changes=[{time: 0.71, mass: 300}]"],
+        [ESTIMATE, "plant.payload_mass=100", "sensors.noise_std=1e-4", "seed=5",
+         "plant.payload_changes=[]"],
+        [ESTIMATE, "plant.payload_changes=[]", "plant.payload_mass=1000"]]),
     "two_link_pid": (PID, [
         [], ["plant.payload_mass=0"], ["plant.payload_mass=600", "seed=4",
                                         "sensors.quantization=1e-4"],

@@ -26,6 +26,7 @@ from dtdc_twin.calibration.replay import machine_for
 from dtdc_twin.cli import main
 from dtdc_twin.errors import ScenarioError
 from dtdc_twin.paths import SCENARIOS_DIR
+from tests.helpers import assert_recovered_within_intervals
 
 EXPERIMENT = SCENARIOS_DIR / "two_link" / "calibration_pid.yaml"
 STEPS = SCENARIOS_DIR / "two_link" / "steps_pid_0kg.yaml"
@@ -81,13 +82,7 @@ def test_noisy_logs_within_5_percent_inside_the_95_percent_interval(
     holdout = machine_log(STEPS, WORN, ["duration=4", *NOISE, "seed=2"], "steps")
     machine = machine_for(base, str(EXPERIMENT))
     result = fit.calibrate(machine, base, str(EXPERIMENT), [log], [holdout], KEYS)
-    for estimate in result.estimates:
-        true = WORN[estimate.parameter.label]
-        assert estimate.fitted is not None and estimate.interval is not None
-        assert estimate.fitted == pytest.approx(true, rel=0.05), estimate.parameter.label
-        assert abs(estimate.fitted - true) <= estimate.interval, estimate.parameter.label
-    assert result.holdout is not None
-    assert result.holdout.total_after * 10 <= result.holdout.total_before
+    assert_recovered_within_intervals(result, WORN)
 
 
 def test_a_recording_of_the_twin_is_a_log(tmp_path: Path,

@@ -26,6 +26,7 @@ from dtdc_twin.calibration.replay import machine_for
 from dtdc_twin.cli import main
 from dtdc_twin.machines.excavator.config import ExcavatorScenario
 from dtdc_twin.paths import SCENARIOS_DIR
+from tests.helpers import assert_recovered_within_intervals
 
 BASE = SCENARIOS_DIR / "excavator" / "levelling_dt_tdc_0kg.yaml"
 KEYS = ["plant.hydraulics.pump_flow,plant.hydraulics.dead_zone,"
@@ -129,13 +130,7 @@ def test_noisy_logs_within_5_percent_inside_the_95_percent_interval(
     holdout = machine_log(base, experiments["prbs"], FAST, [*NOISE, "seed=3"], "prbs")
     machine = machine_for(base, str(BASE))
     result = fit.calibrate(machine, base, str(BASE), [fit_log], [holdout], KEYS)
-    for estimate in result.estimates:
-        true = FAST[estimate.parameter.label]
-        assert estimate.fitted is not None and estimate.interval is not None
-        assert estimate.fitted == pytest.approx(true, rel=0.05), estimate.parameter.label
-        assert abs(estimate.fitted - true) <= estimate.interval, estimate.parameter.label
-    assert result.holdout is not None
-    assert result.holdout.total_after * 10 <= result.holdout.total_before
+    assert_recovered_within_intervals(result, FAST)
     assert result.fit.total_after == pytest.approx(0.022, rel=0.3)  # the sensor's noise [mm]
 
 

@@ -14,8 +14,7 @@ from dtdc_twin.errors import ScenarioError
 from dtdc_twin.machines.two_link.payload_estimate import PayloadEstimate
 from dtdc_twin.machines.two_link.point_mass import STICK_LENGTH, PointMassArm
 from dtdc_twin.paths import SCENARIOS_DIR
-
-from .test_two_link_error_design import errors_after
+from tests.test_two_link_error_design import errors_after
 
 TWO_LINK = SCENARIOS_DIR / "two_link"
 ESTIMATED = TWO_LINK / "estimated_payload_dt_tdc_0kg.yaml"

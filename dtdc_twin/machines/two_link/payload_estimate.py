@@ -80,8 +80,10 @@ class PayloadEstimate:
     def inertia_and_gravity(self, q: Vector) -> tuple[Vector, Vector]:
         """The design model's D(q) = D₀ + m̂ D_p [kg·m²], (n, 2, 2), and G(q) = G₀ + m̂ G_p
         [N·m], (n, 2), with the current m̂; q [rad], (n, 2)."""
+        return self._with_payload(q, *self.terms(q))
+
+    def _with_payload(self, q: Vector, D_p: Vector, G_p: Vector) -> tuple[Vector, Vector]:
         base = self.arm.terms(q)
-        D_p, G_p = self.terms(q)
         m = self.mass[:, None]
         return (base[:, :4].reshape(-1, 2, 2) + m[:, :, None] * D_p, base[:, 9:] + m * G_p)
 
@@ -89,9 +91,9 @@ class PayloadEstimate:
         """One gradient step from x(k−1) = (q, q̇), (n, 4), and δ(k−1), (n, 4), under the
         current m̂."""
         q = x[:, :2]
-        D, _ = self.inertia_and_gravity(q)
+        D_p, G_p = self.terms(q)
+        D, _ = self._with_payload(q, D_p, G_p)
         r = rows_times(D, delta[:, 2:])  # the torque the model misses [N·m]
-        _, G_p = self.terms(q)
         norm = G_p[:, 0] ** 2 + G_p[:, 1] ** 2
         step = np.where(norm > self._floor, (G_p[:, 0] * r[:, 0] + G_p[:, 1] * r[:, 1])
                         / np.maximum(norm, self._floor), 0.0)
